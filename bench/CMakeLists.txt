@@ -1,0 +1,1 @@
+# Google Benchmark cases (see docs/performance.md).

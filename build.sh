@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# One entry point for set-up, build and the main jobs (see README.md):
+#   ./build.sh demo    install what is missing, build, simulate the default site and survey it
+#   ./build.sh test    install what is missing, build, run every test
+#   ./build.sh bench   install what is missing, build, run the benchmarks (docs/performance.md)
+#   ./build.sh build   install what is missing and build only
+set -euo pipefail
+cd "$(dirname "$0")"
+
+job="${1:-demo}"
+case "$job" in
+  demo | test | bench | build) ;;
+  *)
+    echo "usage: $0 demo|test|bench|build" >&2
+    exit 2
+    ;;
+esac
+
+scripts/install-deps.sh
+cmake -S . -B build -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build build -j"$(nproc)"
+
+case "$job" in
+  demo)
+    exec build/bin/lprcal demo
+    ;;
+  test)
+    cd build
+    exec ctest --output-on-failure -j"$(nproc)"
+    ;;
+  bench)
+    exec scripts/run-benchmarks.sh
+    ;;
+  build) ;;
+esac

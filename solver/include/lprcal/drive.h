@@ -1,0 +1,31 @@
+#pragma once
+// One reference drive: the ranges as the measuring unit delivered them.
+
+#include <cstdint>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace lprcal {
+
+inline constexpr double kNotGiven = std::numeric_limits<double>::quiet_NaN();
+
+struct RangeMeasurement {
+  int transponder = 0;     // transponder id as the unit reports it
+  double range_m = 0.0;    // measured slant range, metres, > 0
+  std::int64_t cycle = 0;  // measurement cycle: one antenna position per cycle
+  double time_s = kNotGiven;
+  double level_db = kNotGiven;
+  int error_code = 0;  // non-zero: the unit itself rejected this range
+  int source_line = 0;  // line in the drive file, for messages and reports
+};
+
+struct Drive {
+  std::string source;  // file name the drive came from ("" if built in memory)
+  std::vector<RangeMeasurement> ranges;
+  bool has_time = false;
+  bool has_level = false;
+  bool has_error_code = false;
+};
+
+}  // namespace lprcal

@@ -1,0 +1,41 @@
+#pragma once
+// The file formats of docs/formats.md. Readers throw InputError naming file,
+// line and field. Writers are atomic: tmp file, fsync, rename; on failure the
+// destination is left as it was and std::system_error names the path.
+
+#include <string>
+#include <vector>
+
+#include "lprcal/drive.h"
+#include "lprcal/site.h"
+#include "lprcal/survey.h"
+
+namespace lprcal {
+
+Drive read_drive_csv(const std::string& path);
+Drive parse_drive_csv(const std::string& text, const std::string& source_name);
+
+Site read_site_toml(const std::string& path);
+Site parse_site_toml(const std::string& text, const std::string& source_name);
+
+std::string format_table_csv(const Survey& survey);
+std::string format_trajectory_csv(const Survey& survey);
+std::string format_drive_csv(const Drive& drive);
+std::string format_site_toml(const Site& site);
+
+struct TruePosition {
+  long long key = 0;  // transponder id or cycle
+  double time_s = kNotGiven;
+  double x_m = 0.0;
+  double y_m = 0.0;
+};
+// truth.csv: transponder,x_m,y_m ; truth_trajectory.csv: cycle,time_s,x_m,y_m
+std::vector<TruePosition> read_truth_csv(const std::string& path);
+std::string format_truth_csv(const std::vector<TruePosition>& truth);
+std::string format_truth_trajectory_csv(const std::vector<TruePosition>& trajectory);
+
+// Writes `content` to `path` atomically (tmp in the same directory, fsync, rename, fsync dir).
+void write_file_atomic(const std::string& path, const std::string& content);
+std::string read_file(const std::string& path);  // throws InputError(path, 0, "", strerror)
+
+}  // namespace lprcal

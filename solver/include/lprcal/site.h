@@ -1,0 +1,41 @@
+#pragma once
+// The site description: heights, acceptance limit and known coordinates.
+
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace lprcal {
+
+struct TransponderSpec {
+  int id = 0;
+  std::optional<double> x_m;  // known coordinate, fixes the survey frame
+  std::optional<double> y_m;
+  std::optional<double> height_m;  // overrides Site::transponder_height_m
+  int source_line = 0;
+};
+
+struct Site {
+  std::string source;  // file name ("" if built in memory)
+  std::string name;
+  double antenna_height_m = 0.0;      // H
+  double transponder_height_m = 0.0;  // default h
+  double tolerance_m = 0.15;          // acceptance limit per transponder (95 % radius)
+  double range_sigma_m = 0.03;        // range noise, 1 sigma
+  std::vector<TransponderSpec> transponders;
+
+  const TransponderSpec* find(int id) const {
+    for (const auto& t : transponders) {
+      if (t.id == id) {
+        return &t;
+      }
+    }
+    return nullptr;
+  }
+  double height_of(int id) const {
+    const TransponderSpec* t = find(id);
+    return (t != nullptr && t->height_m) ? *t->height_m : transponder_height_m;
+  }
+};
+
+}  // namespace lprcal

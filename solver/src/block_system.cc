@@ -1,0 +1,319 @@
+#include "block_system.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <thread>
+
+namespace lprcal::internal {
+
+void BlockSystem::reset(const Problem& problem) {
+  tt.assign(problem.num_transponders(), Mat2::Zero());
+  gt.assign(problem.num_transponders(), Vec2::Zero());
+  bb.assign(problem.num_cycles(), Mat2::Zero());
+  gb.assign(problem.num_cycles(), Vec2::Zero());
+  tb.assign(problem.num_obs(), Mat2::Zero());
+}
+
+ActiveSet ActiveSet::from_state(const Problem& problem, const State& state,
+                                const std::vector<char>& obs_allowed, bool fix_known) {
+  ActiveSet active;
+  active.transponder_free.assign(2 * problem.num_transponders(), 0);
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (state.transponder_active[t] == 0) {
+      continue;
+    }
+    for (int c = 0; c < 2; ++c) {
+      active.transponder_free[2 * t + c] = (fix_known && problem.fixed[t][c]) ? 0 : 1;
+    }
+  }
+  active.position_active = state.position_active;
+  active.obs_used.assign(problem.num_obs(), 0);
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (state.position_active[k] == 0) {
+      continue;
+    }
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      const bool allowed = obs_allowed.empty() || obs_allowed[o] != 0;
+      active.obs_used[o] = (allowed && state.transponder_active[problem.obs[o].transponder] != 0);
+    }
+  }
+  return active;
+}
+
+namespace {
+
+// Damping scale per coordinate. The magnitude, because Newton's Hessian can
+// have negative diagonal entries far from the minimum.
+double clamp_diagonal(double value) { return std::clamp(std::abs(value), 1e-6, 1e32); }
+
+Mat2 damped(const Mat2& m, double lambda) {
+  Mat2 out = m;
+  out(0, 0) += lambda * clamp_diagonal(m(0, 0));
+  out(1, 1) += lambda * clamp_diagonal(m(1, 1));
+  return out;
+}
+
+// Inverse of a symmetric 2x2 block; false if it is not positive definite.
+bool invert_spd(const Mat2& m, Mat2* inverse) {
+  const double det = m(0, 0) * m(1, 1) - m(0, 1) * m(1, 0);
+  const double scale = std::max(std::abs(m(0, 0)), std::abs(m(1, 1)));
+  if (!(m(0, 0) > 0.0) || !(det > 1e-14 * scale * scale)) {
+    return false;
+  }
+  *inverse << m(1, 1), -m(0, 1), -m(1, 0), m(0, 0);
+  *inverse /= det;
+  return true;
+}
+
+template <typename Body>
+void parallel_for_chunks(int count, int threads, const Body& body) {
+  if (threads <= 1 || count < 2048) {
+    body(0, 0, count);
+    return;
+  }
+  std::vector<std::thread> workers;
+  for (int w = 0; w < threads; ++w) {
+    const int begin = static_cast<int>(static_cast<long long>(count) * w / threads);
+    const int end = static_cast<int>(static_cast<long long>(count) * (w + 1) / threads);
+    workers.emplace_back([&body, w, begin, end] { body(w, begin, end); });
+  }
+  for (auto& worker : workers) {
+    worker.join();
+  }
+}
+
+}  // namespace
+
+SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, LinearSolverType type,
+                         int dense_limit, int threads)
+    : problem_(problem), active_(active) {
+  threads_ = threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency());
+  threads_ = std::clamp(threads_, 1, 64);
+  const int p = problem.num_transponders();
+  pair_slot_.assign(static_cast<std::size_t>(p) * p, -1);
+  auto add_pair = [&](int i, int j) {
+    if (i > j) {
+      std::swap(i, j);
+    }
+    int& slot = pair_slot_[static_cast<std::size_t>(i) * p + j];
+    if (slot < 0) {
+      slot = static_cast<int>(pair_of_slot_.size());
+      pair_of_slot_.push_back({i, j});
+    }
+  };
+  // Every transponder has its diagonal block, so inactive ones become identity rows.
+  for (int t = 0; t < p; ++t) {
+    add_pair(t, t);
+  }
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (active.position_active[k] == 0) {
+      continue;
+    }
+    for (int a = problem.cycle_begin[k]; a < problem.cycle_begin[k + 1]; ++a) {
+      if (active.obs_used[a] == 0) {
+        continue;
+      }
+      for (int b = a + 1; b < problem.cycle_begin[k + 1]; ++b) {
+        if (active.obs_used[b] != 0) {
+          add_pair(problem.obs[a].transponder, problem.obs[b].transponder);
+        }
+      }
+    }
+  }
+  num_pairs_ = static_cast<int>(pair_of_slot_.size());
+  const int free_coordinates = static_cast<int>(
+      std::count(active.transponder_free.begin(), active.transponder_free.end(), 1));
+  bool use_dense = type == LinearSolverType::kDense;
+  if (type == LinearSolverType::kAutomatic) {
+    use_dense = free_coordinates <= dense_limit;
+  }
+  reduced_ = use_dense ? make_dense_reduced_solver(2 * p, pair_of_slot_)
+                       : make_cholmod_reduced_solver(2 * p, pair_of_slot_);
+}
+
+SchurSolver::~SchurSolver() = default;
+
+const char* SchurSolver::linear_solver_name() const { return reduced_->name(); }
+
+bool SchurSolver::reduce(const BlockSystem& system, double lambda) {
+  const int p = problem_.num_transponders();
+  const int n = problem_.num_cycles();
+  position_inverse_.resize(n);
+
+  // Each worker accumulates into its own blocks; summed afterwards, so no locks.
+  const int workers = (threads_ > 1 && n >= 2048) ? threads_ : 1;
+  std::vector<std::vector<Mat2>> partial_blocks(workers);
+  std::vector<std::vector<Vec2>> partial_rhs(workers);
+  std::vector<char> worker_ok(workers, 1);
+  parallel_for_chunks(n, workers, [&](int w, int begin, int end) {
+    std::vector<Mat2>& blocks = partial_blocks[w];
+    std::vector<Vec2>& rhs = partial_rhs[w];
+    blocks.assign(num_pairs_, Mat2::Zero());
+    rhs.assign(p, Vec2::Zero());
+    std::vector<Mat2> wc;  // W_o C_k^-1 of the cycle's used observations
+    std::vector<int> ts;
+    for (int k = begin; k < end; ++k) {
+      if (active_.position_active[k] == 0) {
+        continue;
+      }
+      Mat2 inverse;
+      if (!invert_spd(damped(system.bb[k], lambda), &inverse)) {
+        // A position seen by fewer than two independent ranges; damping makes it regular.
+        if (!invert_spd(damped(system.bb[k], std::max(lambda, 1e-8)) +
+                            Mat2::Identity() * 1e-9,
+                        &inverse)) {
+          worker_ok[w] = 0;
+          return;
+        }
+      }
+      position_inverse_[k] = inverse;
+      const Vec2 cinv_gb = inverse * system.gb[k];
+      wc.clear();
+      ts.clear();
+      for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+        if (active_.obs_used[o] == 0) {
+          continue;
+        }
+        const int t = problem_.obs[o].transponder;
+        // rhs_t = -g_t + W C^-1 g_b, S -= W C^-1 W^T
+        rhs[t] += system.tb[o] * cinv_gb;
+        wc.push_back(system.tb[o] * inverse);
+        ts.push_back(o);
+      }
+      const int count = static_cast<int>(ts.size());
+      for (int a = 0; a < count; ++a) {
+        const int ta = problem_.obs[ts[a]].transponder;
+        for (int b = a; b < count; ++b) {
+          const int tb = problem_.obs[ts[b]].transponder;
+          const Mat2 product = wc[a] * system.tb[ts[b]].transpose();
+          if (ta <= tb) {
+            blocks[pair_slot_[static_cast<std::size_t>(ta) * p + tb]] -=
+                (ta == tb && a != b) ? Mat2(product + product.transpose()) : product;
+          } else {
+            blocks[pair_slot_[static_cast<std::size_t>(tb) * p + ta]] -= product.transpose();
+          }
+        }
+      }
+    }
+  });
+  for (char ok : worker_ok) {
+    if (ok == 0) {
+      return false;
+    }
+  }
+  blocks_ = std::move(partial_blocks[0]);
+  rhs_ = std::move(partial_rhs[0]);
+  for (int w = 1; w < workers; ++w) {
+    for (int s = 0; s < num_pairs_; ++s) {
+      blocks_[s] += partial_blocks[w][s];
+    }
+    for (int t = 0; t < p; ++t) {
+      rhs_[t] += partial_rhs[w][t];
+    }
+  }
+  for (int t = 0; t < p; ++t) {
+    blocks_[pair_slot_[static_cast<std::size_t>(t) * p + t]] += damped(system.tt[t], lambda);
+    rhs_[t] -= system.gt[t];
+  }
+  // Fixed and inactive coordinates: identity row and column, zero right-hand side.
+  for (int s = 0; s < num_pairs_; ++s) {
+    const auto [i, j] = pair_of_slot_[s];
+    for (int c = 0; c < 2; ++c) {
+      if (active_.transponder_free[2 * i + c] == 0) {
+        blocks_[s].row(c).setZero();
+      }
+      if (active_.transponder_free[2 * j + c] == 0) {
+        blocks_[s].col(c).setZero();
+      }
+    }
+    if (i == j) {
+      for (int c = 0; c < 2; ++c) {
+        if (active_.transponder_free[2 * i + c] == 0) {
+          blocks_[s](c, c) = 1.0;
+          rhs_[i](c) = 0.0;
+        }
+      }
+    }
+  }
+  return true;
+}
+
+bool SchurSolver::solve(const BlockSystem& system, double lambda, std::vector<Vec2>* dT,
+                        std::vector<Vec2>* dB) {
+  const int p = problem_.num_transponders();
+  const int n = problem_.num_cycles();
+  if (!reduce(system, lambda) || !reduced_->factorize(blocks_)) {
+    return false;
+  }
+  Eigen::MatrixXd rhs(2 * p, 1);
+  for (int t = 0; t < p; ++t) {
+    rhs.block<2, 1>(2 * t, 0) = rhs_[t];
+  }
+  Eigen::MatrixXd x;
+  reduced_->solve(rhs, &x);
+  if (!x.allFinite()) {
+    return false;
+  }
+  dT->assign(p, Vec2::Zero());
+  for (int t = 0; t < p; ++t) {
+    for (int c = 0; c < 2; ++c) {
+      (*dT)[t](c) = active_.transponder_free[2 * t + c] != 0 ? x(2 * t + c, 0) : 0.0;
+    }
+  }
+  dB->assign(n, Vec2::Zero());
+  parallel_for_chunks(n, threads_, [&](int, int begin, int end) {
+    for (int k = begin; k < end; ++k) {
+      if (active_.position_active[k] == 0) {
+        continue;
+      }
+      Vec2 r = -system.gb[k];
+      for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+        if (active_.obs_used[o] != 0) {
+          r -= system.tb[o].transpose() * (*dT)[problem_.obs[o].transponder];
+        }
+      }
+      (*dB)[k] = position_inverse_[k] * r;
+    }
+  });
+  return true;
+}
+
+bool SchurSolver::transponder_covariance(const BlockSystem& system,
+                                         std::vector<Mat2>* covariance) {
+  const int p = problem_.num_transponders();
+  if (!reduce(system, 0.0) || !reduced_->factorize(blocks_)) {
+    return false;
+  }
+  covariance->assign(p, Mat2::Zero());
+  // Solve for unit vectors in batches: the diagonal blocks of S^-1 are what we need.
+  constexpr int kBatchTransponders = 128;
+  for (int first = 0; first < p; first += kBatchTransponders) {
+    const int last = std::min(p, first + kBatchTransponders);
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(2 * p, 2 * (last - first));
+    for (int t = first; t < last; ++t) {
+      rhs(2 * t, 2 * (t - first)) = 1.0;
+      rhs(2 * t + 1, 2 * (t - first) + 1) = 1.0;
+    }
+    Eigen::MatrixXd x;
+    reduced_->solve(rhs, &x);
+    for (int t = first; t < last; ++t) {
+      Mat2 block = x.block<2, 2>(2 * t, 2 * (t - first));
+      for (int c = 0; c < 2; ++c) {
+        if (active_.transponder_free[2 * t + c] == 0) {
+          block.row(c).setZero();
+          block.col(c).setZero();
+        }
+      }
+      (*covariance)[t] = 0.5 * (block + block.transpose());
+    }
+  }
+  for (const Mat2& c : *covariance) {
+    if (!c.allFinite()) {
+      return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace lprcal::internal

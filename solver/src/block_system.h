@@ -1,0 +1,94 @@
+#pragma once
+// Linearised systems with the survey's structure: unknowns are 2-vectors
+// (transponders and antenna positions); every observation couples exactly one
+// transponder with one position. Both objectives fill a BlockSystem; the
+// SchurSolver eliminates the positions (2x2 blocks, one per cycle) and solves
+// the reduced 2p x 2p system for the transponders, dense or with CHOLMOD.
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "lprcal/solve.h"
+#include "problem.h"
+
+namespace lprcal::internal {
+
+struct BlockSystem {
+  std::vector<Mat2> tt;  // per transponder: d2/dT dT
+  std::vector<Vec2> gt;  // per transponder: gradient
+  std::vector<Mat2> bb;  // per cycle: d2/dB dB
+  std::vector<Vec2> gb;  // per cycle: gradient
+  std::vector<Mat2> tb;  // per observation: d2/dT_i dB_k
+
+  void reset(const Problem& problem);
+};
+
+// Which unknowns take part in a solve and which observations are used.
+struct ActiveSet {
+  std::vector<char> transponder_free;  // per coordinate (2 per transponder): estimated
+  std::vector<char> position_active;   // per cycle
+  std::vector<char> obs_used;          // per observation
+
+  // Observations count only between an active transponder and an active position.
+  static ActiveSet from_state(const Problem& problem, const State& state,
+                              const std::vector<char>& obs_allowed, bool fix_known);
+  bool transponder_active(int t) const {
+    return transponder_free[2 * t] != 0 || transponder_free[2 * t + 1] != 0;
+  }
+};
+
+class ReducedSystemSolver;
+
+class SchurSolver {
+ public:
+  SchurSolver(const Problem& problem, const ActiveSet& active, LinearSolverType type,
+              int dense_limit, int threads);
+  ~SchurSolver();
+  SchurSolver(const SchurSolver&) = delete;
+  SchurSolver& operator=(const SchurSolver&) = delete;
+
+  // Solves (H + lambda * D) [dT; dB] = -[gT; gB], D = diag(H) clamped to
+  // [1e-6, 1e32]. Inactive and fixed unknowns get a zero step. Returns false
+  // when the reduced system is not positive definite.
+  bool solve(const BlockSystem& system, double lambda, std::vector<Vec2>* dT,
+             std::vector<Vec2>* dB);
+
+  // The transponder blocks of H^-1 (undamped; zero for fixed or inactive
+  // coordinates): the covariance of the transponders with the positions
+  // marginalised, in the units of H. Returns false if H is singular.
+  bool transponder_covariance(const BlockSystem& system, std::vector<Mat2>* covariance);
+
+  const char* linear_solver_name() const;
+
+ private:
+  bool reduce(const BlockSystem& system, double lambda);
+
+  const Problem& problem_;
+  const ActiveSet& active_;
+  int threads_;
+  int num_pairs_ = 0;
+  std::vector<int> pair_slot_;        // p*p, slot of (i, j) i <= j, -1 if never co-visible
+  std::vector<std::array<int, 2>> pair_of_slot_;
+  std::vector<Mat2> blocks_;          // reduced matrix blocks by slot
+  std::vector<Vec2> rhs_;             // reduced right-hand side
+  std::vector<Mat2> position_inverse_;  // per cycle (C_k + lambda D)^-1
+  std::unique_ptr<ReducedSystemSolver> reduced_;
+};
+
+// Solves the reduced system: blocks by slot, upper triangle, and a right-hand side.
+class ReducedSystemSolver {
+ public:
+  virtual ~ReducedSystemSolver() = default;
+  virtual bool factorize(const std::vector<Mat2>& blocks) = 0;
+  // Columns of `rhs` are solved independently.
+  virtual void solve(const Eigen::MatrixXd& rhs, Eigen::MatrixXd* x) = 0;
+  virtual const char* name() const = 0;
+};
+
+std::unique_ptr<ReducedSystemSolver> make_dense_reduced_solver(
+    int dimension, const std::vector<std::array<int, 2>>& pair_of_slot);
+std::unique_ptr<ReducedSystemSolver> make_cholmod_reduced_solver(
+    int dimension, const std::vector<std::array<int, 2>>& pair_of_slot);
+
+}  // namespace lprcal::internal

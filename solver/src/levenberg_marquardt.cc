@@ -1,0 +1,172 @@
+#include "levenberg_marquardt.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace lprcal::internal {
+
+namespace {
+
+// Predicted decrease of the quadratic model: -(g.d + d'Hd / 2).
+double model_decrease(const Problem& problem, const ActiveSet& active, const BlockSystem& system,
+                      const std::vector<Vec2>& dT, const std::vector<Vec2>& dB) {
+  double gd = 0.0;
+  double dhd = 0.0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    gd += system.gt[t].dot(dT[t]);
+    dhd += dT[t].dot(system.tt[t] * dT[t]);
+  }
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (active.position_active[k] == 0) {
+      continue;
+    }
+    gd += system.gb[k].dot(dB[k]);
+    dhd += dB[k].dot(system.bb[k] * dB[k]);
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      if (active.obs_used[o] != 0) {
+        dhd += 2.0 * dT[problem.obs[o].transponder].dot(system.tb[o] * dB[k]);
+      }
+    }
+  }
+  return -(gd + 0.5 * dhd);
+}
+
+void apply_step(const ActiveSet& active, const std::vector<Vec2>& dT,
+                const std::vector<Vec2>& dB, State* state) {
+  for (std::size_t t = 0; t < dT.size(); ++t) {
+    state->transponder[t] += dT[t];
+  }
+  for (std::size_t k = 0; k < dB.size(); ++k) {
+    if (active.position_active[k] != 0) {
+      state->position[k] += dB[k];
+    }
+  }
+}
+
+double squared_norm(const std::vector<Vec2>& v) {
+  double sum = 0.0;
+  for (const Vec2& x : v) {
+    sum += x.squaredNorm();
+  }
+  return sum;
+}
+
+double parameter_norm(const ActiveSet& active, const State& state) {
+  double sum = 0.0;
+  for (std::size_t t = 0; t < state.transponder.size(); ++t) {
+    if (active.transponder_active(static_cast<int>(t))) {
+      sum += state.transponder[t].squaredNorm();
+    }
+  }
+  for (std::size_t k = 0; k < state.position.size(); ++k) {
+    if (active.position_active[k] != 0) {
+      sum += state.position[k].squaredNorm();
+    }
+  }
+  return std::sqrt(sum);
+}
+
+}  // namespace
+
+double max_abs_gradient(const BlockSystem& system, const ActiveSet& active) {
+  double g = 0.0;
+  for (std::size_t t = 0; t < system.gt.size(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      if (active.transponder_free[2 * t + c] != 0) {
+        g = std::max(g, std::abs(system.gt[t](c)));
+      }
+    }
+  }
+  for (std::size_t k = 0; k < system.gb.size(); ++k) {
+    if (active.position_active[k] != 0) {
+      g = std::max(g, system.gb[k].cwiseAbs().maxCoeff());
+    }
+  }
+  return g;
+}
+
+LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
+                             const Objective& objective, SchurSolver& solver,
+                             const LmOptions& options, State* state) {
+  LmResult result;
+  double cost = objective.cost(*state, active);
+  result.initial_cost = cost;
+  result.final_cost = cost;
+  if (!std::isfinite(cost)) {
+    result.message = "the objective is not finite at the start values";
+    return result;
+  }
+  BlockSystem system;
+  objective.linearize(*state, active, &system);
+  const double initial_gradient = max_abs_gradient(system, active);
+  double lambda = options.initial_lambda;
+  double nu = 2.0;
+  std::vector<Vec2> dT;
+  std::vector<Vec2> dB;
+  State candidate = *state;
+  for (int iteration = 1; iteration <= options.max_iterations; ++iteration) {
+    result.iterations = iteration;
+    if (max_abs_gradient(system, active) <= options.gradient_tolerance * initial_gradient) {
+      result.termination = TerminationType::kConvergence;
+      result.message = "gradient tolerance reached";
+      return result;
+    }
+    bool stepped = false;
+    while (!stepped) {
+      if (lambda > 1e16) {
+        result.termination = TerminationType::kFailure;
+        result.message = "no step decreases the objective (damping exhausted)";
+        return result;
+      }
+      if (!solver.solve(system, lambda, &dT, &dB)) {
+        lambda *= nu;
+        nu *= 2.0;
+        continue;
+      }
+      const double predicted = model_decrease(problem, active, system, dT, dB);
+      candidate.transponder = state->transponder;
+      candidate.position = state->position;
+      apply_step(active, dT, dB, &candidate);
+      const double new_cost = objective.cost(candidate, active);
+      const double step_norm = std::sqrt(squared_norm(dT) + squared_norm(dB));
+      const double x_norm = parameter_norm(active, *state);
+      if (step_norm <= options.parameter_tolerance * (x_norm + options.parameter_tolerance)) {
+        if (std::isfinite(new_cost) && new_cost <= cost) {
+          std::swap(state->transponder, candidate.transponder);
+          std::swap(state->position, candidate.position);
+          cost = new_cost;
+        }
+        result.termination = TerminationType::kConvergence;
+        result.message = "parameter tolerance reached";
+        result.final_cost = cost;
+        return result;
+      }
+      const double gain = (cost - new_cost) / std::max(predicted, 1e-300);
+      if (std::isfinite(new_cost) && predicted > 0.0 && gain > 0.0) {
+        std::swap(state->transponder, candidate.transponder);
+        std::swap(state->position, candidate.position);
+        const double decrease = cost - new_cost;
+        cost = new_cost;
+        result.final_cost = cost;
+        lambda *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * gain - 1.0, 3));
+        lambda = std::max(lambda, 1e-15);
+        nu = 2.0;
+        stepped = true;
+        if (decrease <= options.function_tolerance * cost) {
+          result.termination = TerminationType::kConvergence;
+          result.message = "function tolerance reached";
+          return result;
+        }
+        objective.linearize(*state, active, &system);
+      } else {
+        lambda *= nu;
+        nu *= 2.0;
+      }
+    }
+  }
+  result.termination = TerminationType::kNoConvergence;
+  result.message = "iteration limit of " + std::to_string(options.max_iterations) + " reached";
+  return result;
+}
+
+}  // namespace lprcal::internal

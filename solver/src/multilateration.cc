@@ -1,0 +1,162 @@
+#include "multilateration.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+
+namespace lprcal::internal {
+
+Line principal_line(const std::vector<Anchor>& anchors) {
+  Line line;
+  if (anchors.empty()) {
+    return line;
+  }
+  Vec2 centre = Vec2::Zero();
+  for (const Anchor& a : anchors) {
+    centre += a.point;
+  }
+  centre /= static_cast<double>(anchors.size());
+  Mat2 scatter = Mat2::Zero();
+  for (const Anchor& a : anchors) {
+    const Vec2 d = a.point - centre;
+    scatter += d * d.transpose();
+  }
+  scatter /= static_cast<double>(anchors.size());
+  Eigen::SelfAdjointEigenSolver<Mat2> eigen(scatter);
+  line.centre = centre;
+  line.direction = eigen.eigenvectors().col(1);
+  line.along_spread = std::sqrt(std::max(eigen.eigenvalues()(1), 0.0));
+  line.across_spread = std::sqrt(std::max(eigen.eigenvalues()(0), 0.0));
+  return line;
+}
+
+Vec2 mirror(const Line& line, const Vec2& point) {
+  const Vec2 v = point - line.centre;
+  return line.centre + 2.0 * v.dot(line.direction) * line.direction - v;
+}
+
+LinearFix linear_multilateration(const std::vector<Anchor>& anchors) {
+  LinearFix fix;
+  if (anchors.size() < 2) {
+    return fix;
+  }
+  const Line line = principal_line(anchors);
+  if (line.along_spread <= 0.0) {
+    return fix;
+  }
+  const Vec2 u = line.direction;
+  const Vec2 v(-u.y(), u.x());
+  // In line coordinates P = c + s u + h v:  -2 a s - 2 b h + (s^2 + h^2) = rho^2 - a^2 - b^2.
+  const bool collinear = line.across_spread < 0.05 * line.along_spread;
+  const int unknowns = collinear ? 2 : 3;
+  if (static_cast<int>(anchors.size()) < unknowns) {
+    return fix;
+  }
+  Eigen::MatrixXd design(anchors.size(), unknowns);
+  Eigen::VectorXd rhs(anchors.size());
+  for (std::size_t j = 0; j < anchors.size(); ++j) {
+    const Vec2 d = anchors[j].point - line.centre;
+    const double a = d.dot(u);
+    const double b = d.dot(v);
+    const double rho2 = std::max(
+        anchors[j].range_m * anchors[j].range_m - anchors[j].dz * anchors[j].dz, 0.0);
+    design(j, 0) = -2.0 * a;
+    if (collinear) {
+      design(j, 1) = 1.0;
+    } else {
+      design(j, 1) = -2.0 * b;
+      design(j, 2) = 1.0;
+    }
+    rhs(j) = rho2 - a * a - b * b;
+  }
+  const Eigen::VectorXd x = design.colPivHouseholderQr().solve(rhs);
+  if (!x.allFinite()) {
+    return fix;
+  }
+  if (collinear) {
+    const double s = x(0);
+    const double h = std::sqrt(std::max(x(1) - s * s, 0.0));
+    fix.count = 2;
+    fix.candidates[0] = line.centre + s * u + h * v;
+    fix.candidates[1] = line.centre + s * u - h * v;
+  } else {
+    fix.count = 1;
+    fix.candidates[0] = line.centre + x(0) * u + x(1) * v;
+  }
+  return fix;
+}
+
+PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const RobustLoss& loss,
+                   int max_iterations) {
+  PointFit fit;
+  fit.point = start;
+  auto evaluate = [&](const Vec2& p, Mat2* h, Vec2* g) {
+    double cost = 0.0;
+    if (h != nullptr) {
+      h->setZero();
+      g->setZero();
+    }
+    for (const Anchor& a : anchors) {
+      const Vec2 d = p - a.point;
+      const double range = std::sqrt(d.squaredNorm() + a.dz * a.dz);
+      const double e = range - a.range_m;
+      cost += 0.5 * loss.rho(e * e);
+      if (h != nullptr) {
+        const double w = loss.weight(e * e);
+        const Vec2 u = d / std::max(range, 1e-9);
+        *h += w * u * u.transpose();
+        *g += w * e * u;
+      }
+    }
+    return cost;
+  };
+  Mat2 h;
+  Vec2 g;
+  double cost = evaluate(fit.point, &h, &g);
+  double lambda = 1e-3;
+  for (int iteration = 0; iteration < max_iterations; ++iteration) {
+    bool improved = false;
+    while (lambda < 1e12) {
+      Mat2 damped_h = h;
+      damped_h(0, 0) += lambda * std::max(h(0, 0), 1e-9);
+      damped_h(1, 1) += lambda * std::max(h(1, 1), 1e-9);
+      const Vec2 step = -damped_h.ldlt().solve(g);
+      const Vec2 candidate = fit.point + step;
+      const double new_cost = evaluate(candidate, nullptr, nullptr);
+      if (std::isfinite(new_cost) && new_cost < cost) {
+        const double decrease = cost - new_cost;
+        fit.point = candidate;
+        cost = evaluate(fit.point, &h, &g);
+        lambda = std::max(lambda / 3.0, 1e-12);
+        improved = true;
+        if (step.norm() < 1e-7 || decrease < 1e-14 * (1.0 + cost)) {
+          fit.converged = true;
+        }
+        break;
+      }
+      lambda *= 4.0;
+    }
+    if (!improved) {
+      fit.converged = true;  // no descent direction left: a stationary point
+      break;
+    }
+    if (fit.converged) {
+      break;
+    }
+  }
+  fit.cost = cost;
+  fit.information = h;
+  std::vector<double> residuals;
+  residuals.reserve(anchors.size());
+  for (const Anchor& a : anchors) {
+    const Vec2 d = fit.point - a.point;
+    residuals.push_back(std::abs(std::sqrt(d.squaredNorm() + a.dz * a.dz) - a.range_m));
+  }
+  if (!residuals.empty()) {
+    std::nth_element(residuals.begin(), residuals.begin() + residuals.size() / 2, residuals.end());
+    fit.median_abs_residual = residuals[residuals.size() / 2];
+  }
+  return fit;
+}
+
+}  // namespace lprcal::internal

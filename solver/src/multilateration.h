@@ -1,0 +1,50 @@
+#pragma once
+// Locating one point (a position from located transponders, or a transponder
+// from located positions) from slant ranges: closed form, then robust Gauss-Newton.
+
+#include <vector>
+
+#include "objectives.h"
+#include "problem.h"
+
+namespace lprcal::internal {
+
+struct Anchor {
+  Vec2 point;
+  double range_m = 0.0;  // slant range
+  double dz = 0.0;       // height difference between the point and the anchor
+};
+
+struct Line {
+  Vec2 centre = Vec2::Zero();
+  Vec2 direction = Vec2::UnitX();
+  double along_spread = 0.0;   // standard deviation along the line
+  double across_spread = 0.0;  // standard deviation across it
+};
+
+// Principal axis of the anchors' points.
+Line principal_line(const std::vector<Anchor>& anchors);
+
+// Mirror image of `point` about `line`.
+Vec2 mirror(const Line& line, const Vec2& point);
+
+// Linear least squares on |P - A|^2 = r^2 - dz^2 with the unknown |P|^2
+// eliminated. With anchors (nearly) on a line the side is undecidable: the
+// solution and its mirror are both returned. `count` is 0 if no solution.
+struct LinearFix {
+  int count = 0;
+  Vec2 candidates[2];
+};
+LinearFix linear_multilateration(const std::vector<Anchor>& anchors);
+
+struct PointFit {
+  Vec2 point = Vec2::Zero();
+  double cost = 0.0;                 // 1/2 sum rho(e^2)
+  double median_abs_residual = 0.0;  // metres
+  Mat2 information = Mat2::Zero();   // sum u u^T of the inliers (weights applied)
+  bool converged = false;
+};
+PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const RobustLoss& loss,
+                   int max_iterations = 30);
+
+}  // namespace lprcal::internal

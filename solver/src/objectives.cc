@@ -1,0 +1,156 @@
+#include "objectives.h"
+
+#include <cmath>
+
+namespace lprcal::internal {
+
+double RobustLoss::rho(double s) const {
+  const double c2 = scale * scale;
+  switch (type) {
+    case Loss::kCauchy:
+      return c2 * std::log1p(s / c2);
+    case Loss::kHuber:
+      return s <= c2 ? s : 2.0 * scale * std::sqrt(s) - c2;
+    case Loss::kNone:
+      return s;
+  }
+  return s;
+}
+
+double RobustLoss::weight(double s) const {
+  const double c2 = scale * scale;
+  switch (type) {
+    case Loss::kCauchy:
+      return 1.0 / (1.0 + s / c2);
+    case Loss::kHuber:
+      return s <= c2 ? 1.0 : scale / std::sqrt(s);
+    case Loss::kNone:
+      return 1.0;
+  }
+  return 1.0;
+}
+
+double RangeObjective::cost(const State& state, const ActiveSet& active) const {
+  double total = 0.0;
+  for (int k = 0; k < problem_.num_cycles(); ++k) {
+    if (active.position_active[k] == 0) {
+      continue;
+    }
+    for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+      if (active.obs_used[o] == 0) {
+        continue;
+      }
+      const Observation& obs = problem_.obs[o];
+      const double e = predicted_range(problem_, state, obs, k) - obs.range_m;
+      total += loss_.rho(e * e);
+    }
+  }
+  return 0.5 * total;
+}
+
+void RangeObjective::linearize(const State& state, const ActiveSet& active,
+                               BlockSystem* system) const {
+  system->reset(problem_);
+  for (int k = 0; k < problem_.num_cycles(); ++k) {
+    if (active.position_active[k] == 0) {
+      continue;
+    }
+    for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+      if (active.obs_used[o] == 0) {
+        continue;
+      }
+      const Observation& obs = problem_.obs[o];
+      const Vec2 d = state.transponder[obs.transponder] - state.position[k];
+      const double dz = problem_.height_difference[obs.transponder];
+      const double range = std::sqrt(d.squaredNorm() + dz * dz);
+      const double e = range - obs.range_m;
+      const double w = loss_.weight(e * e);
+      // de/dT = d / range = -de/dB
+      const Vec2 u = d / std::max(range, 1e-9);
+      const Mat2 uu = w * u * u.transpose();
+      system->tt[obs.transponder] += uu;
+      system->bb[k] += uu;
+      system->tb[o] = -uu;
+      system->gt[obs.transponder] += w * e * u;
+      system->gb[k] -= w * e * u;
+    }
+  }
+}
+
+double SeedObjective::cost(const State& state, const ActiveSet& active) const {
+  double total = 0.0;
+  for (int k = 0; k < problem_.num_cycles(); ++k) {
+    if (active.position_active[k] == 0) {
+      continue;
+    }
+    for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+      if (active.obs_used[o] == 0) {
+        continue;
+      }
+      const Observation& obs = problem_.obs[o];
+      const Vec2 d = state.transponder[obs.transponder] - state.position[k];
+      const double dz = problem_.height_difference[obs.transponder];
+      const double r2 = obs.range_m * obs.range_m;
+      const double f = r2 - d.squaredNorm() - dz * dz;
+      total += (10.0 / r2) * f * f;
+    }
+  }
+  for (int t = 0; t < problem_.num_transponders(); ++t) {
+    if (state.transponder_active[t] == 0) {
+      continue;
+    }
+    for (int c = 0; c < 2; ++c) {
+      if (problem_.fixed[t][c]) {
+        const double delta = state.transponder[t](c) - problem_.known[t](c);
+        total += gamma_ * delta * delta * delta * delta;
+      }
+    }
+  }
+  return total;
+}
+
+void SeedObjective::linearize(const State& state, const ActiveSet& active,
+                              BlockSystem* system) const {
+  system->reset(problem_);
+  for (int k = 0; k < problem_.num_cycles(); ++k) {
+    if (active.position_active[k] == 0) {
+      continue;
+    }
+    for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+      if (active.obs_used[o] == 0) {
+        continue;
+      }
+      const Observation& obs = problem_.obs[o];
+      const Vec2 d = state.transponder[obs.transponder] - state.position[k];
+      const double dz = problem_.height_difference[obs.transponder];
+      const double r2 = obs.range_m * obs.range_m;
+      const double w = 10.0 / r2;
+      const double f = r2 - d.squaredNorm() - dz * dz;
+      // F = w f^2, df/dT = -2d, df/dB = 2d, d2f/dT2 = d2f/dB2 = -2I, d2f/dTdB = 2I.
+      // Hessian of F: 2w (grad f grad f^T + f * Hess f).
+      const Mat2 outer = 8.0 * w * d * d.transpose();
+      const Mat2 curvature = 4.0 * w * f * Mat2::Identity();
+      system->tt[obs.transponder] += outer - curvature;
+      system->bb[k] += outer - curvature;
+      system->tb[o] = -outer + curvature;
+      system->gt[obs.transponder] += -4.0 * w * f * d;
+      system->gb[k] += 4.0 * w * f * d;
+    }
+  }
+  // The quartic penalty: gradient 4 gamma delta^3, curvature 12 gamma delta^2,
+  // which vanishes at the minimum (see docs/solver.md).
+  for (int t = 0; t < problem_.num_transponders(); ++t) {
+    if (state.transponder_active[t] == 0) {
+      continue;
+    }
+    for (int c = 0; c < 2; ++c) {
+      if (problem_.fixed[t][c]) {
+        const double delta = state.transponder[t](c) - problem_.known[t](c);
+        system->gt[t](c) += 4.0 * gamma_ * delta * delta * delta;
+        system->tt[t](c, c) += 12.0 * gamma_ * delta * delta;
+      }
+    }
+  }
+}
+
+}  // namespace lprcal::internal

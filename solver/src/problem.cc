@@ -1,0 +1,140 @@
+#include "problem.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <set>
+#include <string>
+
+#include "lprcal/error.h"
+
+namespace lprcal::internal {
+
+namespace {
+
+std::string source_name(const std::string& source, const char* fallback) {
+  return source.empty() ? std::string(fallback) : source;
+}
+
+// The survey frame has three continuous degrees of freedom (translation,
+// rotation) and a mirror image. Every reflection that keeps the known values
+// must be ruled out: with a single transponder of known x, the reflection
+// about the vertical line through it keeps every y value (the paper's example
+// "one transponder fully, two more by y" fixes the frame only locally);
+// likewise for y; and two fully known transponders keep the reflection about
+// the line through them. Hence: x known on two transponders, y known on two,
+// three transponders in all. Degenerate values (equal x, points on one line)
+// are caught when the solution is aligned to the known coordinates.
+void check_frame_is_fixed(const Problem& problem, const Site& site) {
+  int known_x = 0;
+  int known_y = 0;
+  int known_transponders = 0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    known_x += problem.fixed[t][0] ? 1 : 0;
+    known_y += problem.fixed[t][1] ? 1 : 0;
+    known_transponders += (problem.fixed[t][0] || problem.fixed[t][1]) ? 1 : 0;
+  }
+  if (known_x >= 2 && known_y >= 2 && known_transponders >= 3) {
+    return;
+  }
+  throw InputError(source_name(site.source, "site"), 0, "transponder",
+                   "too few known coordinates to fix the frame: x is known on " +
+                       std::to_string(known_x) + " and y on " + std::to_string(known_y) +
+                       " of the " + std::to_string(known_transponders) +
+                       " transponders with known coordinates in the drive; need x on two, y on "
+                       "two, three transponders in all, not on one line (e.g. one fully, one "
+                       "more by x, one more by y)");
+}
+
+}  // namespace
+
+Problem build_problem(const Drive& drive, const Site& site) {
+  const std::string drive_name = source_name(drive.source, "drive");
+  const std::string site_name = source_name(site.source, "site");
+  Problem problem;
+
+  std::set<int> ids;
+  std::map<std::int64_t, double> cycle_time;
+  for (const RangeMeasurement& r : drive.ranges) {
+    ids.insert(r.transponder);
+    auto [it, inserted] = cycle_time.emplace(r.cycle, r.time_s);
+    if (!inserted && std::isnan(it->second)) {
+      it->second = r.time_s;
+    }
+  }
+  if (drive.ranges.empty()) {
+    throw InputError(drive_name, 0, "", "drive has no ranges");
+  }
+  for (const TransponderSpec& spec : site.transponders) {
+    if (ids.count(spec.id) == 0) {
+      throw InputError(site_name, spec.source_line, "transponder.id",
+                       "transponder " + std::to_string(spec.id) +
+                           " is not in the drive " + drive_name);
+    }
+  }
+
+  problem.transponder_ids.assign(ids.begin(), ids.end());
+  std::map<int, int> transponder_index;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    const int id = problem.transponder_ids[t];
+    transponder_index[id] = t;
+    problem.height_difference.push_back(site.height_of(id) - site.antenna_height_m);
+    const TransponderSpec* spec = site.find(id);
+    std::array<bool, 2> fixed{false, false};
+    Vec2 known = Vec2::Zero();
+    if (spec != nullptr) {
+      if (spec->x_m) {
+        fixed[0] = true;
+        known.x() = *spec->x_m;
+      }
+      if (spec->y_m) {
+        fixed[1] = true;
+        known.y() = *spec->y_m;
+      }
+    }
+    problem.fixed.push_back(fixed);
+    problem.known.push_back(known);
+  }
+  check_frame_is_fixed(problem, site);
+
+  std::map<std::int64_t, int> cycle_index;
+  for (const auto& [cycle, time] : cycle_time) {
+    cycle_index[cycle] = problem.num_cycles();
+    problem.cycle_ids.push_back(cycle);
+    problem.cycle_time.push_back(time);
+  }
+
+  // Counting sort of the usable ranges by cycle, keeping drive order within a cycle.
+  std::vector<int> count(problem.num_cycles() + 1, 0);
+  problem.flagged_by_unit.assign(problem.num_transponders(), 0);
+  for (const RangeMeasurement& r : drive.ranges) {
+    if (r.error_code != 0) {
+      ++problem.flagged_by_unit[transponder_index[r.transponder]];
+      continue;
+    }
+    ++count[cycle_index[r.cycle] + 1];
+  }
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    count[k + 1] += count[k];
+  }
+  problem.cycle_begin = count;
+  problem.obs.resize(count.back());
+  problem.obs_cycle.resize(count.back());
+  for (int i = 0; i < static_cast<int>(drive.ranges.size()); ++i) {
+    const RangeMeasurement& r = drive.ranges[i];
+    if (r.error_code != 0) {
+      continue;
+    }
+    const int k = cycle_index[r.cycle];
+    const int slot = count[k]++;
+    problem.obs[slot] = Observation{transponder_index[r.transponder], r.range_m, i};
+    problem.obs_cycle[slot] = k;
+  }
+  if (problem.obs.empty()) {
+    throw InputError(drive_name, 0, "error_code",
+                     "every range of the drive is flagged by the unit (error_code != 0)");
+  }
+  return problem;
+}
+
+}  // namespace lprcal::internal

@@ -1,0 +1,76 @@
+#pragma once
+// The solver's internal view of a drive: transponders and cycles as dense
+// indices, observations grouped by cycle (cache-friendly: one cycle's ranges
+// are contiguous, which is the order every stage walks them in).
+
+#include <Eigen/Core>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include "lprcal/drive.h"
+#include "lprcal/site.h"
+
+namespace lprcal::internal {
+
+using Vec2 = Eigen::Vector2d;
+using Mat2 = Eigen::Matrix2d;
+
+struct Observation {
+  int transponder = 0;   // dense transponder index
+  double range_m = 0.0;  // measured slant range
+  int drive_index = 0;   // index into Drive::ranges
+};
+
+struct Problem {
+  // Transponders, dense index -> id; sorted by id.
+  std::vector<int> transponder_ids;
+  std::vector<double> height_difference;  // h_i - H
+  std::vector<std::array<bool, 2>> fixed;  // known x / y
+  std::vector<Vec2> known;                 // values of the known coordinates
+  // Cycles, dense index -> cycle number; sorted by cycle.
+  std::vector<std::int64_t> cycle_ids;
+  std::vector<double> cycle_time;
+  // Observations of cycle k are obs[cycle_begin[k] .. cycle_begin[k + 1]).
+  std::vector<int> cycle_begin;
+  std::vector<Observation> obs;
+  std::vector<int> obs_cycle;  // cycle index of each observation
+  std::vector<int> flagged_by_unit;  // per transponder: ranges with error_code != 0
+
+  int num_transponders() const { return static_cast<int>(transponder_ids.size()); }
+  int num_cycles() const { return static_cast<int>(cycle_ids.size()); }
+  int num_obs() const { return static_cast<int>(obs.size()); }
+  bool fully_known(int t) const { return fixed[t][0] && fixed[t][1]; }
+};
+
+// Unknowns and which of them take part. Inactive entries are not estimated
+// (not yet located, or not observable) and their observations are skipped.
+struct State {
+  std::vector<Vec2> transponder;
+  std::vector<Vec2> position;
+  std::vector<char> transponder_active;
+  std::vector<char> position_active;
+
+  void resize(const Problem& problem) {
+    transponder.assign(problem.num_transponders(), Vec2::Zero());
+    position.assign(problem.num_cycles(), Vec2::Zero());
+    transponder_active.assign(problem.num_transponders(), 0);
+    position_active.assign(problem.num_cycles(), 0);
+  }
+};
+
+// Builds the problem. Throws InputError for inputs that contradict each other
+// (site entries not in the drive, too few known coordinates, a range shorter
+// than the height difference it must span).
+Problem build_problem(const Drive& drive, const Site& site);
+
+// Slant range predicted for observation `o` of cycle `k`.
+inline double predicted_range(const Problem& problem, const State& state, const Observation& o,
+                              int k) {
+  const Vec2 d = state.transponder[o.transponder] - state.position[k];
+  const double dz = problem.height_difference[o.transponder];
+  return std::sqrt(d.squaredNorm() + dz * dz);
+}
+
+}  // namespace lprcal::internal

@@ -1,0 +1,252 @@
+// The solver pipeline: build the problem, start values, robust refinement,
+// residual test, final refinement, covariance and status per transponder.
+
+#include "lprcal/solve.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cmath>
+#include <numeric>
+
+#include "block_system.h"
+#include "levenberg_marquardt.h"
+#include "lprcal/error.h"
+#include "objectives.h"
+#include "problem.h"
+#include "start_values.h"
+#include "uncertainty.h"
+
+namespace lprcal {
+
+std::string SolveOptions::validate() const {
+  auto positive = [](double v) { return std::isfinite(v) && v > 0.0; };
+  if (!positive(loss_scale_sigmas)) {
+    return "loss_scale_sigmas: must be a positive number";
+  }
+  if (!positive(reject_sigmas) || reject_sigmas < 2.0) {
+    return "reject_sigmas: must be at least 2";
+  }
+  if (max_iterations < 1 || max_iterations > 100000) {
+    return "max_iterations: must be between 1 and 100000";
+  }
+  if (!(function_tolerance >= 0.0 && function_tolerance < 1.0)) {
+    return "function_tolerance: must be in [0, 1)";
+  }
+  if (!(parameter_tolerance >= 0.0 && parameter_tolerance < 1.0)) {
+    return "parameter_tolerance: must be in [0, 1)";
+  }
+  if (!positive(seed_gamma)) {
+    return "seed_gamma: must be a positive number";
+  }
+  if (dense_limit < 2) {
+    return "dense_limit: must be at least 2";
+  }
+  if (threads < 0 || threads > 64) {
+    return "threads: must be between 0 (all cores) and 64";
+  }
+  return "";
+}
+
+namespace {
+
+using internal::ActiveSet;
+using internal::BlockSystem;
+using internal::Mat2;
+using internal::Problem;
+using internal::State;
+using internal::Vec2;
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+internal::LmResult run_refinement(const Problem& problem, const SolveOptions& options,
+                                  const std::vector<char>& allowed, double sigma, State* state,
+                                  std::string* solver_name) {
+  internal::LmOptions lm;
+  lm.max_iterations = options.max_iterations;
+  lm.function_tolerance = options.function_tolerance;
+  lm.parameter_tolerance = options.parameter_tolerance;
+  const bool seed = options.objective == Objective::kSeed;
+  const ActiveSet active = ActiveSet::from_state(problem, *state, allowed, /*fix_known=*/!seed);
+  internal::SchurSolver solver(problem, active, options.linear_solver, options.dense_limit,
+                               options.threads);
+  *solver_name = solver.linear_solver_name();
+  if (seed) {
+    const internal::SeedObjective objective(problem, options.seed_gamma);
+    return internal::levenberg_marquardt(problem, active, objective, solver, lm, state);
+  }
+  const internal::RangeObjective objective(
+      problem, internal::RobustLoss{options.loss, options.loss_scale_sigmas * sigma});
+  return internal::levenberg_marquardt(problem, active, objective, solver, lm, state);
+}
+
+// Residual test: ranges far from the fitted geometry (multipath, gross errors)
+// are rejected. The scale is the larger of the stated sigma and a robust
+// estimate, so a site with a pessimistic sigma is not over-pruned either.
+int reject_outliers(const Problem& problem, const State& state, double sigma, double reject_sigmas,
+                    std::vector<char>* allowed) {
+  std::vector<double> residuals;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (state.position_active[k] == 0) {
+      continue;
+    }
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      if ((*allowed)[o] != 0 && state.transponder_active[problem.obs[o].transponder] != 0) {
+        residuals.push_back(std::abs(
+            internal::predicted_range(problem, state, problem.obs[o], k) - problem.obs[o].range_m));
+      }
+    }
+  }
+  if (residuals.empty()) {
+    return 0;
+  }
+  std::vector<double> sorted = residuals;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double robust_sigma = 1.4826 * sorted[sorted.size() / 2];
+  const double limit = reject_sigmas * std::max(sigma, robust_sigma);
+  int rejected = 0;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (state.position_active[k] == 0) {
+      continue;
+    }
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      if ((*allowed)[o] == 0 || state.transponder_active[problem.obs[o].transponder] == 0) {
+        continue;
+      }
+      const double e =
+          internal::predicted_range(problem, state, problem.obs[o], k) - problem.obs[o].range_m;
+      if (std::abs(e) > limit) {
+        (*allowed)[o] = 0;
+        ++rejected;
+      }
+    }
+  }
+  return rejected;
+}
+
+// Unknowns left with too few ranges are taken out: a position needs two, a
+// free transponder three (fewer determine nothing and make the system singular).
+void deactivate_underdetermined(const Problem& problem, const std::vector<char>& allowed,
+                                State* state) {
+  for (int pass = 0; pass < 3; ++pass) {
+    std::vector<int> per_transponder(problem.num_transponders(), 0);
+    for (int k = 0; k < problem.num_cycles(); ++k) {
+      if (state->position_active[k] == 0) {
+        continue;
+      }
+      int count = 0;
+      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+        if (allowed[o] != 0 && state->transponder_active[problem.obs[o].transponder] != 0) {
+          ++count;
+        }
+      }
+      if (count < 2) {
+        state->position_active[k] = 0;
+        continue;
+      }
+      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+        if (allowed[o] != 0) {
+          ++per_transponder[problem.obs[o].transponder];
+        }
+      }
+    }
+    for (int t = 0; t < problem.num_transponders(); ++t) {
+      if (state->transponder_active[t] != 0 && !problem.fully_known(t) && per_transponder[t] < 3) {
+        state->transponder_active[t] = 0;
+      }
+    }
+  }
+}
+
+}  // namespace
+
+Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
+             const ProgressCallback& progress) {
+  const std::string invalid = options.validate();
+  if (!invalid.empty()) {
+    throw InputError("options", 0, invalid.substr(0, invalid.find(':')),
+                     invalid.substr(invalid.find(':') + 2));
+  }
+  const auto started = std::chrono::steady_clock::now();
+  auto report = [&](const char* stage, double fraction) {
+    if (progress) {
+      progress(stage, fraction);
+    }
+  };
+  const Problem problem = internal::build_problem(drive, site);
+  const double sigma = site.range_sigma_m;
+
+  Survey survey;
+  Summary& summary = survey.summary;
+  summary.objective = to_string(options.objective);
+  summary.ranges_total = static_cast<int>(drive.ranges.size());
+  summary.cycles_total = problem.num_cycles();
+
+  report("start values", 0.0);
+  State state;
+  std::vector<char> allowed(problem.num_obs(), 1);
+  internal::StartOptions start_options;
+  start_options.range_sigma_m = sigma;
+  start_options.threads = options.threads;
+  const internal::StartResult start =
+      internal::compute_start_values(problem, allowed, start_options, &state);
+  summary.start_seconds = seconds_since(started);
+
+  if (start.ok &&
+      start.alignment.other_mirror_rms_m <= 3.0 * (site.tolerance_m + start.alignment.rms_m)) {
+    char detail[160];
+    std::snprintf(detail, sizeof detail,
+                  "the known coordinates fit the survey and its mirror image alike (rms %.3f m "
+                  "and %.3f m): add a known coordinate off the line of the others",
+                  start.alignment.rms_m, start.alignment.other_mirror_rms_m);
+    throw InputError(site.source.empty() ? "site" : site.source, 0, "transponder", detail);
+  }
+  if (start.ok) {
+    for (int t = 0; t < problem.num_transponders(); ++t) {
+      for (int c = 0; c < 2; ++c) {
+        if (problem.fixed[t][c]) {
+          state.transponder[t](c) = problem.known[t](c);
+        }
+      }
+    }
+    deactivate_underdetermined(problem, allowed, &state);
+    report("refine", 0.3);
+    const auto refine_started = std::chrono::steady_clock::now();
+    internal::LmResult lm =
+        run_refinement(problem, options, allowed, sigma, &state, &summary.linear_solver);
+    summary.initial_cost = lm.initial_cost;
+    // A transponder trapped in its mirror image is a local minimum no descent leaves.
+    const double flip_scale = options.loss_scale_sigmas * sigma;
+    if (lm.termination != TerminationType::kFailure &&
+        internal::flip_mirrored_transponders(problem, allowed, flip_scale, &state) > 0) {
+      lm = run_refinement(problem, options, allowed, sigma, &state, &summary.linear_solver);
+    }
+    report("residual test", 0.7);
+    summary.ranges_rejected = reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
+    deactivate_underdetermined(problem, allowed, &state);
+    report("final refine", 0.75);
+    const double initial_cost = summary.initial_cost;
+    lm = run_refinement(problem, options, allowed, sigma, &state, &summary.linear_solver);
+    summary.initial_cost = initial_cost;
+    summary.iterations = lm.iterations;
+    summary.final_cost = lm.final_cost;
+    summary.termination = lm.termination;
+    summary.message = lm.message;
+    summary.refine_seconds = seconds_since(refine_started);
+  } else {
+    summary.termination = TerminationType::kNoConvergence;
+    summary.message = start.message;
+    std::fill(state.transponder_active.begin(), state.transponder_active.end(), 0);
+    std::fill(state.position_active.begin(), state.position_active.end(), 0);
+  }
+
+  report("covariance", 0.9);
+  internal::fill_results(problem, site, state, allowed, options, &survey);
+  summary.total_seconds = seconds_since(started);
+  report("done", 1.0);
+  return survey;
+}
+
+}  // namespace lprcal

@@ -1,0 +1,51 @@
+#pragma once
+// Start values from the ranges alone. The drive is grown from a small block
+// of transponders seen together from well-spread positions (closed-form TOA
+// factorisation, then refined), alternately locating positions from located
+// transponders (consecutive cycles are close: the previous position is the
+// start) and transponders from located positions, with periodic joint
+// refinement and mirror tests. The result is then moved into the site frame
+// by the rigid motion (and mirror) that best fits the known coordinates.
+
+#include <string>
+#include <vector>
+
+#include "problem.h"
+
+namespace lprcal::internal {
+
+struct StartOptions {
+  double range_sigma_m = 0.03;
+  int threads = 1;
+};
+
+// Rigid motion, optionally mirrored, that best maps `state` onto the known
+// coordinates; applied to the state. Reports the rms misfit of the known
+// values, and that of the best motion with the other handedness: if both fit,
+// the known coordinates do not decide the mirror image.
+struct Alignment {
+  double rms_m = 0.0;
+  double other_mirror_rms_m = 0.0;
+};
+struct StartResult {
+  bool ok = false;
+  std::string message;
+  int transponders_located = 0;
+  int cycles_located = 0;
+  Alignment alignment;  // misfit of the known coordinates after alignment
+  int seed_block_transponders = 0;
+  int seed_block_cycles = 0;
+};
+
+StartResult compute_start_values(const Problem& problem, const std::vector<char>& obs_allowed,
+                                 const StartOptions& options, State* state);
+
+// Mirror test: each free transponder is re-fitted (positions held) from its
+// mirror image about the line of the positions that see it; kept where that
+// lowers the robust cost. Returns the number of transponders flipped.
+int flip_mirrored_transponders(const Problem& problem, const std::vector<char>& obs_allowed,
+                               double loss_scale_m, State* state);
+
+Alignment align_to_known_coordinates(const Problem& problem, State* state);
+
+}  // namespace lprcal::internal

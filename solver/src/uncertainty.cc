@@ -1,0 +1,175 @@
+#include "uncertainty.h"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+
+#include "block_system.h"
+#include "objectives.h"
+
+namespace lprcal::internal {
+
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+}
+
+double error_radius(const Mat2& covariance, double probability) {
+  Eigen::SelfAdjointEigenSolver<Mat2> eigen(covariance);
+  const double l1 = std::max(eigen.eigenvalues()(0), 0.0);
+  const double l2 = std::max(eigen.eigenvalues()(1), 0.0);
+  if (l2 <= 0.0) {
+    return 0.0;
+  }
+  // P(|e| <= r) = 1/(2 pi) \int (1 - exp(-r^2 / (2 (l1 cos^2 + l2 sin^2)))) dphi
+  auto coverage = [&](double r) {
+    constexpr int kSteps = 256;
+    double sum = 0.0;
+    for (int i = 0; i < kSteps; ++i) {
+      const double phi = (i + 0.5) * 2.0 * kPi / kSteps;
+      const double q = l1 * std::cos(phi) * std::cos(phi) + l2 * std::sin(phi) * std::sin(phi);
+      sum += q > 0.0 ? 1.0 - std::exp(-r * r / (2.0 * q)) : 1.0;
+    }
+    return sum / kSteps;
+  };
+  double lo = 0.0;
+  double hi = 3.0 * std::sqrt(l2) * std::sqrt(-2.0 * std::log(1.0 - probability));
+  for (int i = 0; i < 100 && hi - lo > 1e-9 * hi; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (coverage(mid) < probability ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+void fill_results(const Problem& problem, const Site& site, const State& state,
+                  const std::vector<char>& allowed, const SolveOptions& options, Survey* survey) {
+  const int p = problem.num_transponders();
+  Summary& summary = survey->summary;
+  const double sigma = site.range_sigma_m;
+
+  // Residual statistics over the ranges used.
+  std::vector<int> used(p, 0);
+  std::vector<int> rejected(p, 0);
+  std::vector<double> sum_squares(p, 0.0);
+  double total_squares = 0.0;
+  int total_used = 0;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      const int t = problem.obs[o].transponder;
+      const bool active = state.position_active[k] != 0 && state.transponder_active[t] != 0;
+      if (active && allowed[o] != 0) {
+        const double e = predicted_range(problem, state, problem.obs[o], k) - problem.obs[o].range_m;
+        ++used[t];
+        sum_squares[t] += e * e;
+        total_squares += e * e;
+        ++total_used;
+      } else if (allowed[o] == 0) {
+        ++rejected[t];
+      }
+    }
+  }
+  // Ranges the unit itself flagged count as rejected for their transponder.
+  for (int t = 0; t < p; ++t) {
+    rejected[t] += problem.flagged_by_unit[t];
+  }
+
+  // Covariance from the Gauss-Newton information of the range residuals, with
+  // the known coordinates held (for both objectives: it is the survey's
+  // uncertainty, not a property of the objective that found the point).
+  std::vector<Mat2> covariance(p, Mat2::Zero());
+  bool covariance_ok = false;
+  int unknowns = 0;
+  {
+    const ActiveSet active = ActiveSet::from_state(problem, state, allowed, /*fix_known=*/true);
+    for (char f : active.transponder_free) {
+      unknowns += f != 0 ? 1 : 0;
+    }
+    for (char a : active.position_active) {
+      unknowns += a != 0 ? 2 : 0;
+    }
+    const RangeObjective objective(problem, RobustLoss{Loss::kNone, 1.0});
+    BlockSystem system;
+    objective.linearize(state, active, &system);
+    SchurSolver solver(problem, active, options.linear_solver, options.dense_limit,
+                       options.threads);
+    covariance_ok = solver.transponder_covariance(system, &covariance);
+  }
+  const int redundancy = total_used - unknowns;
+  const double sigma0_squared =
+      redundancy > 0 ? total_squares / redundancy : sigma * sigma;
+  summary.variance_factor = sigma0_squared / (sigma * sigma);
+  // Never claim better than the stated range noise; scale up when the residuals say worse.
+  const double variance = sigma * sigma * std::max(1.0, summary.variance_factor);
+  summary.residual_rms_m = total_used > 0 ? std::sqrt(total_squares / total_used) : 0.0;
+  summary.ranges_used = total_used;
+
+  survey->transponders.clear();
+  for (int t = 0; t < p; ++t) {
+    TransponderResult row;
+    row.id = problem.transponder_ids[t];
+    row.z_m = site.height_of(row.id);
+    row.ranges_used = used[t];
+    row.ranges_rejected = rejected[t];
+    if (used[t] > 0) {
+      row.rms_residual_m = std::sqrt(sum_squares[t] / used[t]);
+    }
+    const bool active = state.transponder_active[t] != 0;
+    if (problem.fully_known(t)) {
+      row.status = TransponderStatus::kKnown;
+      row.x_m = problem.known[t].x();
+      row.y_m = problem.known[t].y();
+      row.sigma_x_m = 0.0;
+      row.sigma_y_m = 0.0;
+      row.cov_xy_m2 = 0.0;
+      row.error_radius95_m = 0.0;
+    } else if (active && covariance_ok && state.transponder[t].allFinite()) {
+      const Mat2 c = variance * covariance[t];
+      row.x_m = state.transponder[t].x();
+      row.y_m = state.transponder[t].y();
+      row.sigma_x_m = std::sqrt(std::max(c(0, 0), 0.0));
+      row.sigma_y_m = std::sqrt(std::max(c(1, 1), 0.0));
+      row.cov_xy_m2 = c(0, 1);
+      row.error_radius95_m = error_radius(c, 0.95);
+      row.status = row.error_radius95_m <= site.tolerance_m ? TransponderStatus::kOk
+                                                            : TransponderStatus::kPoor;
+      // A radius this large means the drive does not determine the transponder.
+      if (!std::isfinite(row.error_radius95_m) || row.error_radius95_m > 1e3) {
+        row.x_m = row.y_m = row.sigma_x_m = row.sigma_y_m = row.cov_xy_m2 = kNotGiven;
+        row.error_radius95_m = kNotGiven;
+        row.status = TransponderStatus::kUnobservable;
+      }
+    } else {
+      row.status = TransponderStatus::kUnobservable;
+    }
+    switch (row.status) {
+      case TransponderStatus::kKnown:
+        ++summary.transponders_known;
+        break;
+      case TransponderStatus::kOk:
+        ++summary.transponders_ok;
+        break;
+      case TransponderStatus::kPoor:
+        ++summary.transponders_poor;
+        break;
+      case TransponderStatus::kUnobservable:
+        ++summary.transponders_unobservable;
+        break;
+    }
+    survey->transponders.push_back(row);
+  }
+
+  survey->trajectory.clear();
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    PositionResult position;
+    position.cycle = problem.cycle_ids[k];
+    position.time_s = problem.cycle_time[k];
+    position.located = state.position_active[k] != 0;
+    if (position.located) {
+      position.x_m = state.position[k].x();
+      position.y_m = state.position[k].y();
+      ++summary.cycles_located;
+    }
+    survey->trajectory.push_back(position);
+  }
+}
+
+}  // namespace lprcal::internal

@@ -1,0 +1,22 @@
+#pragma once
+// From the solved state to the published table: covariance of every
+// transponder from the reduced system (positions marginalised, known
+// coordinates held), the 95 % error radius, residual statistics and status.
+
+#include <vector>
+
+#include "lprcal/site.h"
+#include "lprcal/solve.h"
+#include "lprcal/survey.h"
+#include "problem.h"
+
+namespace lprcal::internal {
+
+// Radius r with P(|e| <= r) = p for e ~ N(0, covariance): the exact radius of
+// the 2-D Gaussian (not the 1-sigma ellipse), found by bisection.
+double error_radius(const Mat2& covariance, double probability);
+
+void fill_results(const Problem& problem, const Site& site, const State& state,
+                  const std::vector<char>& allowed, const SolveOptions& options, Survey* survey);
+
+}  // namespace lprcal::internal
