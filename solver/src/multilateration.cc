@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace lprcal::internal {
 
@@ -87,7 +88,7 @@ LinearFix linear_multilateration(const std::vector<Anchor>& anchors) {
 }
 
 PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const RobustLoss& loss,
-                   int max_iterations) {
+                   int max_iterations, const Vec2& prior, double prior_weight) {
   PointFit fit;
   fit.point = start;
   auto evaluate = [&](const Vec2& p, Mat2* h, Vec2* g) {
@@ -106,6 +107,13 @@ PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const 
         const Vec2 u = d / std::max(range, 1e-9);
         *h += w * u * u.transpose();
         *g += w * e * u;
+      }
+    }
+    if (prior_weight > 0.0) {
+      cost += 0.5 * prior_weight * (p - prior).squaredNorm();
+      if (h != nullptr) {
+        *h += prior_weight * Mat2::Identity();
+        *g += prior_weight * (p - prior);
       }
     }
     return cost;
@@ -157,6 +165,48 @@ PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const 
     fit.median_abs_residual = residuals[residuals.size() / 2];
   }
   return fit;
+}
+
+LocatedPoint locate_point(const std::vector<Anchor>& anchors, const RobustLoss& loss) {
+  LocatedPoint located;
+  std::vector<Anchor> inliers = anchors;
+  for (int pass = 0; pass < 3; ++pass) {
+    const LinearFix fix = linear_multilateration(inliers);
+    const Line line = principal_line(inliers);
+    for (int c = 0; c < fix.count; ++c) {
+      for (int side = 0; side < 2; ++side) {
+        const Vec2 start = side == 0 ? fix.candidates[c] : mirror(line, fix.candidates[c]);
+        const PointFit fit = fit_point(anchors, start, loss);
+        if (fit.point.allFinite() && (!located.ok || fit.cost < located.best.cost)) {
+          located.best = fit;
+          located.ok = true;
+        }
+      }
+    }
+    if (!located.ok) {
+      return located;
+    }
+    // Keep the anchors that agree with the best fit so far and start again from them.
+    const double limit = std::max(3.0 * located.best.median_abs_residual, 3.0 * loss.scale);
+    std::vector<Anchor> agreeing;
+    for (const Anchor& a : anchors) {
+      const Vec2 d = located.best.point - a.point;
+      if (std::abs(std::sqrt(d.squaredNorm() + a.dz * a.dz) - a.range_m) <= limit) {
+        agreeing.push_back(a);
+      }
+    }
+    if (agreeing.size() == inliers.size() || agreeing.size() < 3) {
+      break;
+    }
+    inliers = std::move(agreeing);
+  }
+  const Line line = principal_line(inliers);
+  const PointFit other = fit_point(anchors, mirror(line, located.best.point), loss);
+  located.mirror_cost = other.point.allFinite() && (other.point - located.best.point).norm() >
+                                                       3.0 * loss.scale
+                            ? other.cost
+                            : std::numeric_limits<double>::infinity();
+  return located;
 }
 
 }  // namespace lprcal::internal

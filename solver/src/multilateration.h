@@ -44,7 +44,23 @@ struct PointFit {
   Mat2 information = Mat2::Zero();   // sum u u^T of the inliers (weights applied)
   bool converged = false;
 };
+// Robust Gauss-Newton from `start`. With `prior_weight` > 0 the cost gains
+// prior_weight / 2 * |P - prior|^2: a motion prior that holds the directions
+// the ranges leave weak (lines of sight nearly parallel) near the prediction.
 PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const RobustLoss& loss,
-                   int max_iterations = 30);
+                   int max_iterations = 30, const Vec2& prior = Vec2::Zero(),
+                   double prior_weight = 0.0);
+
+// Locates a point from anchors alone: closed form, robust fit, the same from
+// the mirror image about the anchors' line, and once more from the closed
+// form of the anchors that fit (so a few wild ranges do not pick the start).
+// `mirror_cost` is the robust cost of the best fit on the other side: close
+// to `best.cost` when the anchors cannot tell the sides apart.
+struct LocatedPoint {
+  bool ok = false;
+  PointFit best;
+  double mirror_cost = 0.0;
+};
+LocatedPoint locate_point(const std::vector<Anchor>& anchors, const RobustLoss& loss);
 
 }  // namespace lprcal::internal

@@ -1,6 +1,8 @@
 #include "start_values.h"
 
 #include <Eigen/Dense>
+#include <cstdio>
+#include <cstdlib>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -12,6 +14,8 @@
 #include "objectives.h"
 
 namespace lprcal::internal {
+
+void (*g_debug_hook)(const State&, const char*) = nullptr;  // DEBUG
 
 namespace {
 
@@ -51,12 +55,16 @@ double median_of(std::vector<double> values) {
 
 struct Block {
   std::vector<int> transponders;
+  std::vector<Vec2> coordinates;  // of `transponders`, in the block's own frame
   std::vector<int> cycles;
 };
 
 struct BlockSolution {
   bool ok = false;
   double score = -1.0;  // spread of the positions across their main direction, metres
+  double residual_p75 = 0.0;
+  std::vector<int> transponders;
+  std::vector<Vec2> coordinates;  // of `transponders`, in the block's own frame
   State state;
   std::array<int, 2> gauge{-1, -1};  // transponder fixed fully, transponder fixed in y
 };
@@ -148,11 +156,111 @@ std::vector<Block> candidate_blocks(const Problem& problem, const Visibility& vi
   return blocks;
 }
 
-// Closed-form TOA factorisation of a complete block (Kuang, Burgess, Astrom
-// 2013, in 2-D): the doubly centred matrix of squared horizontal ranges is
-// -2 T B^T, rank 2; the unknown 2x2 upgrade follows linearly from the column
-// means, which are the squared distances of each position from the
-// transponders' centroid.
+// TOA factorisation of a complete block (Kuang, Burgess, Astrom, ICASSP 2013,
+// in 2-D): the doubly centred matrix of squared horizontal ranges is
+// -2 T B^T, rank 2. With u, v its balanced rank-2 factors, every solution is
+// T_i = M u_i, B_k = -M^-T v_k / 2 + t for some 2x2 M and shift t: five
+// unknowns once the rotation is fixed (M upper triangular). The linear
+// upgrade from the column means fails whenever the positions lie on a conic,
+// and a corner of two straight roads is one, so the five are fitted to all
+// ranges of the block by Gauss-Newton from a handful of starts instead.
+struct Factorisation {
+  Eigen::MatrixXd u;  // m x 2
+  Eigen::MatrixXd v;  // n x 2
+  Eigen::MatrixXd horizontal;  // m x n horizontal ranges
+};
+
+struct Upgrade {
+  double a = 1.0, b = 0.0, c = 1.0;
+  Vec2 t = Vec2::Zero();
+
+  Mat2 m() const {
+    Mat2 out;
+    out << a, b, 0.0, c;
+    return out;
+  }
+  Mat2 m_inverse_transpose() const {
+    Mat2 out;
+    out << 1.0 / a, 0.0, -b / (a * c), 1.0 / c;
+    return out;
+  }
+};
+
+double upgrade_residuals(const Factorisation& f, const Upgrade& g, Eigen::VectorXd* residuals) {
+  const int m = static_cast<int>(f.u.rows());
+  const int n = static_cast<int>(f.v.rows());
+  residuals->resize(m * n);
+  const Mat2 mm = g.m();
+  const Mat2 mit = g.m_inverse_transpose();
+  for (int k = 0; k < n; ++k) {
+    const Vec2 b = -0.5 * mit * Vec2(f.v(k, 0), f.v(k, 1)) + g.t;
+    for (int i = 0; i < m; ++i) {
+      const Vec2 t = mm * Vec2(f.u(i, 0), f.u(i, 1));
+      (*residuals)(k * m + i) = (t - b).norm() - f.horizontal(i, k);
+    }
+  }
+  return residuals->squaredNorm();
+}
+
+Upgrade fit_upgrade(const Factorisation& f, Upgrade g, double* cost) {
+  Eigen::VectorXd r;
+  Eigen::VectorXd r_plus;
+  double current = upgrade_residuals(f, g, &r);
+  double lambda = 1e-3;
+  auto parameters = [](const Upgrade& x) {
+    Eigen::Matrix<double, 5, 1> p;
+    p << x.a, x.b, x.c, x.t.x(), x.t.y();
+    return p;
+  };
+  auto from = [](const Eigen::Matrix<double, 5, 1>& p) {
+    Upgrade x;
+    x.a = p(0);
+    x.b = p(1);
+    x.c = p(2);
+    x.t = Vec2(p(3), p(4));
+    return x;
+  };
+  for (int iteration = 0; iteration < 60; ++iteration) {
+    const Eigen::Matrix<double, 5, 1> p = parameters(g);
+    Eigen::MatrixXd jacobian(r.size(), 5);
+    for (int j = 0; j < 5; ++j) {
+      Eigen::Matrix<double, 5, 1> q = p;
+      const double h = 1e-6 * std::max(1.0, std::abs(p(j)));
+      q(j) += h;
+      upgrade_residuals(f, from(q), &r_plus);
+      jacobian.col(j) = (r_plus - r) / h;
+    }
+    const Eigen::Matrix<double, 5, 5> jtj = jacobian.transpose() * jacobian;
+    const Eigen::Matrix<double, 5, 1> jtr = jacobian.transpose() * r;
+    bool improved = false;
+    while (lambda < 1e10) {
+      Eigen::Matrix<double, 5, 5> damped = jtj;
+      damped.diagonal() += lambda * jtj.diagonal().cwiseMax(1e-9);
+      const Eigen::Matrix<double, 5, 1> step = -damped.ldlt().solve(jtr);
+      const Upgrade candidate = from(p + step);
+      Eigen::VectorXd r_candidate;
+      const double value = (candidate.a > 0.0 && std::abs(candidate.c) > 1e-9)
+                               ? upgrade_residuals(f, candidate, &r_candidate)
+                               : std::numeric_limits<double>::infinity();
+      if (std::isfinite(value) && value < current) {
+        const bool small = current - value < 1e-10 * current;
+        g = candidate;
+        r = r_candidate;
+        current = value;
+        lambda = std::max(lambda / 4.0, 1e-12);
+        improved = !small;
+        break;
+      }
+      lambda *= 4.0;
+    }
+    if (!improved) {
+      break;
+    }
+  }
+  *cost = current;
+  return g;
+}
+
 bool factorize_block(const Problem& problem, const Visibility& visibility, const Block& block,
                      State* state) {
   const int m = static_cast<int>(block.transponders.size());
@@ -160,6 +268,8 @@ bool factorize_block(const Problem& problem, const Visibility& visibility, const
   if (m < 3 || n < 6) {
     return false;
   }
+  Factorisation f;
+  f.horizontal.resize(m, n);
   Eigen::MatrixXd squared(m, n);
   for (int c = 0; c < n; ++c) {
     const int k = block.cycles[c];
@@ -169,47 +279,70 @@ bool factorize_block(const Problem& problem, const Visibility& visibility, const
         if (block.transponders[i] == obs.transponder) {
           const double dz = problem.height_difference[obs.transponder];
           squared(i, c) = std::max(obs.range_m * obs.range_m - dz * dz, 0.0);
+          f.horizontal(i, c) = std::sqrt(squared(i, c));
         }
       }
     }
   }
   const Eigen::VectorXd row_mean = squared.rowwise().mean();
   const Eigen::RowVectorXd column_mean = squared.colwise().mean();
-  const double mean = squared.mean();
   Eigen::MatrixXd centred = squared;
   centred.colwise() -= row_mean;
   centred.rowwise() -= column_mean;
-  centred.array() += mean;
+  centred.array() += squared.mean();
   Eigen::JacobiSVD<Eigen::MatrixXd> svd(centred, Eigen::ComputeThinU | Eigen::ComputeThinV);
   const Eigen::VectorXd sv = svd.singularValues();
   if (sv.size() < 2 || !(sv(1) > 1e-9 * sv(0))) {
     return false;
   }
-  const Eigen::MatrixXd u = svd.matrixU().leftCols(2) * sv.head(2).cwiseSqrt().asDiagonal();
-  const Eigen::MatrixXd v = svd.matrixV().leftCols(2) * sv.head(2).cwiseSqrt().asDiagonal();
-  Eigen::MatrixXd design(n, 6);
-  for (int c = 0; c < n; ++c) {
-    const double v1 = v(c, 0);
-    const double v2 = v(c, 1);
-    design.row(c) << 0.25 * v1 * v1, 0.5 * v1 * v2, 0.25 * v2 * v2, -v1, -v2, 1.0;
+  f.u = svd.matrixU().leftCols(2) * sv.head(2).cwiseSqrt().asDiagonal();
+  f.v = svd.matrixV().leftCols(2) * sv.head(2).cwiseSqrt().asDiagonal();
+
+  // Starts: a log-spaced grid over the scale, aspect and shear of M, and the
+  // shift from the positions' centroid to the transponders' at a few places.
+  std::vector<std::pair<double, Upgrade>> starts;
+  Eigen::VectorXd r;
+  const double spread = std::sqrt(f.horizontal.array().square().mean());
+  for (double a : {0.5, 1.0, 2.0}) {
+    for (double aspect : {0.5, 1.0, 2.0}) {
+      for (double shear : {-1.0, 0.0, 1.0}) {
+        for (int shift = 0; shift < 5; ++shift) {
+          Upgrade g;
+          g.a = a;
+          g.c = a * aspect;
+          g.b = a * shear;
+          const double angle = shift * kPi / 2.0;
+          g.t = Vec2(std::cos(angle), std::sin(angle)) * (shift == 0 ? 0.0 : 0.5 * spread);
+          starts.push_back({upgrade_residuals(f, g, &r), g});
+        }
+      }
+    }
   }
-  const Eigen::VectorXd x = design.colPivHouseholderQr().solve(column_mean.transpose());
-  Mat2 p;
-  p << x(0), x(1), x(1), x(2);
-  Eigen::LLT<Mat2> llt(p);
-  if (!x.allFinite() || llt.info() != Eigen::Success) {
+  std::sort(starts.begin(), starts.end(),
+            [](const auto& x, const auto& y) { return x.first < y.first; });
+  constexpr std::size_t kRefinedStarts = 12;
+  double best_cost = std::numeric_limits<double>::infinity();
+  Upgrade best;
+  for (std::size_t s = 0; s < std::min(kRefinedStarts, starts.size()); ++s) {
+    double cost = 0.0;
+    const Upgrade g = fit_upgrade(f, starts[s].second, &cost);
+    if (cost < best_cost) {
+      best_cost = cost;
+      best = g;
+    }
+  }
+  if (!std::isfinite(best_cost)) {
     return false;
   }
-  const Mat2 l = llt.matrixL();
-  const Mat2 mm = l.inverse();  // M with M^-1 M^-T = P
-  const Vec2 t = mm * Vec2(x(3), x(4));
+  const Mat2 mm = best.m();
+  const Mat2 mit = best.m_inverse_transpose();
   for (int i = 0; i < m; ++i) {
-    state->transponder[block.transponders[i]] = mm * Vec2(u(i, 0), u(i, 1));
+    state->transponder[block.transponders[i]] = mm * Vec2(f.u(i, 0), f.u(i, 1));
   }
   for (int c = 0; c < n; ++c) {
-    state->position[block.cycles[c]] = -0.5 * l.transpose() * Vec2(v(c, 0), v(c, 1)) + t;
+    state->position[block.cycles[c]] = -0.5 * mit * Vec2(f.v(c, 0), f.v(c, 1)) + best.t;
   }
-  return state->transponder[block.transponders[0]].allFinite();
+  return true;
 }
 
 // Gauge for a frame of our own: the first transponder fixed, the second fixed across
@@ -283,6 +416,31 @@ BlockSolution solve_block(const Problem& problem, const Visibility& visibility, 
   }
   const double loss_scale = std::max(3.0 * sigma, 0.1);
   refine(problem, state, allowed, solution.gauge, loss_scale, 100, threads, &state);
+  // Positions the factorisation left in a wrong local minimum are located afresh
+  // from the block's transponders, then the block is refined once more.
+  const RobustLoss loss{Loss::kCauchy, loss_scale};
+  int relocated = 0;
+  for (int k : block.cycles) {
+    std::vector<Anchor> anchors;
+    for (int o : visibility.by_cycle[k]) {
+      const int t = problem.obs[o].transponder;
+      if (state.transponder_active[t] != 0) {
+        anchors.push_back(Anchor{state.transponder[t], problem.obs[o].range_m,
+                                 problem.height_difference[t]});
+      }
+    }
+    const PointFit current = fit_point(anchors, state.position[k], loss);
+    if (current.median_abs_residual > 3.0 * loss_scale) {
+      const LocatedPoint located = locate_point(anchors, loss);
+      if (located.ok && located.best.cost < current.cost) {
+        state.position[k] = located.best.point;
+        ++relocated;
+      }
+    }
+  }
+  if (relocated > 0) {
+    refine(problem, state, allowed, solution.gauge, loss_scale, 100, threads, &state);
+  }
   std::vector<double> residuals;
   std::vector<Anchor> positions;
   for (int k : block.cycles) {
@@ -298,10 +456,16 @@ BlockSolution solve_block(const Problem& problem, const Visibility& visibility, 
   for (int t : block.transponders) {
     transponders.push_back(Anchor{state.transponder[t], 0.0, 0.0});
   }
-  const double residual = median_of(residuals);
+  // Most of the block's ranges must fit, not just half: a wrong local minimum
+  // can fit half of them well.
+  std::sort(residuals.begin(), residuals.end());
+  const double residual =
+      residuals.empty() ? std::numeric_limits<double>::infinity()
+                        : residuals[residuals.size() * 3 / 4];
+  solution.residual_p75 = residual;
   const Line path = principal_line(positions);
   const Line layout = principal_line(transponders);
-  solution.ok = residual <= std::max(3.0 * sigma, 0.05) && layout.across_spread > 0.5 &&
+  solution.ok = residual <= std::max(2.0 * sigma, 0.04) && layout.across_spread > 0.5 &&
                 state.transponder[block.transponders[0]].allFinite();
   solution.score = solution.ok ? std::min(path.across_spread, path.along_spread) : -1.0;
   return solution;
@@ -325,27 +489,53 @@ class Grower {
 
   StartResult run() {
     StartResult result;
-    std::vector<Block> blocks = candidate_blocks(problem_, visibility_, 40);
-    BlockSolution best;
+    // Many small blocks, each solved on its own, then joined where they share
+    // three transponders not on a line: a block decides its own mirror image,
+    // so the joined layout carries no undecided sides.
+    const std::vector<Block> blocks = candidate_blocks(problem_, visibility_, kMaxBlocks);
+    std::vector<BlockSolution> good;
     for (const Block& block : blocks) {
       BlockSolution solution = solve_block(problem_, visibility_, block, sigma_, threads_);
-      if (solution.ok && solution.score > best.score) {
-        best = std::move(solution);
-        result.seed_block_transponders = static_cast<int>(block.transponders.size());
-        result.seed_block_cycles = static_cast<int>(block.cycles.size());
+      if (g_debug_hook) { char b[64]; snprintf(b, 64, "cand ok=%d score %.2f p75 %.3f", solution.ok, solution.score, solution.residual_p75); g_debug_hook(solution.state, b); }
+      if (solution.ok && solution.score >= kMinBlockSpread) {
+        solution.transponders = block.transponders;
+        for (int t : block.transponders) {
+          solution.coordinates.push_back(solution.state.transponder[t]);
+        }
+        solution.state = State{};  // only the block's own transponders are kept
+        good.push_back(std::move(solution));
       }
     }
-    if (!best.ok) {
+    if (good.empty()) {
       result.message =
           "no block of four transponders seen together from well-spread positions: the drive "
           "is too short or too straight to start from";
       return result;
     }
-    state_ = best.state;
-    gauge_ = best.gauge;
+    std::sort(good.begin(), good.end(),
+              [](const BlockSolution& a, const BlockSolution& b) { return a.score > b.score; });
+    result.seed_block_transponders = join_blocks(good);
+    result.seed_block_cycles = static_cast<int>(good.size());
+    std::vector<int> located;
+    for (int t = 0; t < problem_.num_transponders(); ++t) {
+      if (state_.transponder_active[t] != 0) {
+        located.push_back(t);
+      }
+    }
+    gauge_ = fix_gauge(located, &state_);
     side_uncertain_.assign(problem_.num_transponders(), 0);
+    for (int k = 0; k < problem_.num_cycles(); ++k) {
+      try_locate_position(k, -1);
+    }
+    joint_refine(50);
+    drop_misfit_positions();
+    if (g_debug_hook) g_debug_hook(state_, "block");
+    side_line_.assign(problem_.num_transponders(), Line{});
+    votes_mirrored_.assign(problem_.num_transponders(), 0.0);
+    votes_as_located_.assign(problem_.num_transponders(), 0.0);
     anchors_at_check_.assign(problem_.num_transponders(), 0);
     grow();
+    polish();
     // Final joint refinement in our own frame, with mirror tests until stable.
     joint_refine(100);
     for (int round = 0; round < 3; ++round) {
@@ -372,21 +562,138 @@ class Grower {
         std::count(state_.position_active.begin(), state_.position_active.end(), 1));
   }
 
+  static constexpr int kMaxBlocks = 400;
+  static constexpr double kMinBlockSpread = 3.0;  // metres, positions across their main line
+
+  // Joins block solutions into one layout of transponders, starting from the
+  // best spread block; each further block is fitted by the orthogonal
+  // Procrustes map (rotation or reflection) on the transponders it shares.
+  // Returns the number of transponders placed.
+  int join_blocks(const std::vector<BlockSolution>& blocks) {
+    const int p = problem_.num_transponders();
+    std::vector<Vec2> sum(p, Vec2::Zero());
+    std::vector<int> count(p, 0);
+    std::vector<char> joined(blocks.size(), 0);
+    for (std::size_t i = 0; i < blocks[0].transponders.size(); ++i) {
+      sum[blocks[0].transponders[i]] = blocks[0].coordinates[i];
+      count[blocks[0].transponders[i]] = 1;
+    }
+    joined[0] = 1;
+    const double limit = std::max(5.0 * sigma_, 0.15);
+    bool progress = true;
+    while (progress) {
+      progress = false;
+      for (std::size_t b = 0; b < blocks.size(); ++b) {
+        if (joined[b] != 0) {
+          continue;
+        }
+        std::vector<Anchor> shared;
+        std::vector<Vec2> source;
+        std::vector<Vec2> target;
+        for (std::size_t i = 0; i < blocks[b].transponders.size(); ++i) {
+          const int t = blocks[b].transponders[i];
+          if (count[t] > 0) {
+            source.push_back(blocks[b].coordinates[i]);
+            target.push_back(sum[t] / count[t]);
+            shared.push_back(Anchor{target.back(), 0.0, 0.0});
+          }
+        }
+        if (source.size() < 3 || source.size() == blocks[b].transponders.size() ||
+            principal_line(shared).across_spread < kMinBlockSpread) {
+          continue;
+        }
+        Vec2 cs = Vec2::Zero();
+        Vec2 ct = Vec2::Zero();
+        for (std::size_t i = 0; i < source.size(); ++i) {
+          cs += source[i];
+          ct += target[i];
+        }
+        cs /= static_cast<double>(source.size());
+        ct /= static_cast<double>(source.size());
+        Mat2 h = Mat2::Zero();
+        for (std::size_t i = 0; i < source.size(); ++i) {
+          h += (source[i] - cs) * (target[i] - ct).transpose();
+        }
+        Eigen::JacobiSVD<Mat2> svd(h, Eigen::ComputeFullU | Eigen::ComputeFullV);
+        const Mat2 map = svd.matrixV() * svd.matrixU().transpose();
+        double squares = 0.0;
+        for (std::size_t i = 0; i < source.size(); ++i) {
+          squares += (map * (source[i] - cs) + ct - target[i]).squaredNorm();
+        }
+        if (std::sqrt(squares / static_cast<double>(source.size())) > limit) {
+          continue;  // a block in a wrong local minimum, or one that disagrees
+        }
+        for (std::size_t i = 0; i < blocks[b].transponders.size(); ++i) {
+          const int t = blocks[b].transponders[i];
+          const Vec2 placed = map * (blocks[b].coordinates[i] - cs) + ct;
+          if (count[t] == 0) {
+            sum[t] = placed;
+            count[t] = 1;
+          }
+        }
+        joined[b] = 1;
+        progress = true;
+      }
+    }
+    int placed = 0;
+    for (int t = 0; t < p; ++t) {
+      if (count[t] > 0) {
+        state_.transponder[t] = sum[t] / count[t];
+        state_.transponder_active[t] = 1;
+        ++placed;
+      }
+    }
+    return placed;
+  }
+
   void joint_refine(int max_iterations) {
     refine(problem_, state_, allowed_, gauge_, loss_.scale, max_iterations, threads_, &state_);
   }
 
-  std::vector<Anchor> transponder_anchors(int k) const {
+  // Located transponders seen in cycle k. One whose side is still undecided
+  // (seen only from a straight stretch) is used only where the side does not
+  // matter: near the line it was seen from, where both mirror images give
+  // ranges within the noise (range difference 2 h d / r for a point h off the
+  // line and a transponder d off it).
+  struct Undecided {
+    int transponder;
+    Anchor as_located;  // the side it was placed on
+    Anchor mirrored;    // its mirror image about the line it was seen from
+  };
+
+  std::vector<Anchor> transponder_anchors(int k, const Vec2* near,
+                                          std::vector<Undecided>* undecided = nullptr) const {
     std::vector<Anchor> anchors;
     for (int o : visibility_.by_cycle[k]) {
       const int t = problem_.obs[o].transponder;
-      if (state_.transponder_active[t] != 0) {
-        anchors.push_back(
-            Anchor{state_.transponder[t], problem_.obs[o].range_m, problem_.height_difference[t]});
+      if (state_.transponder_active[t] == 0) {
+        continue;
       }
+      const Anchor anchor{state_.transponder[t], problem_.obs[o].range_m,
+                          problem_.height_difference[t]};
+      if (side_uncertain_[t] != 0) {
+        if (near == nullptr) {
+          continue;
+        }
+        const Line& line = side_line_[t];
+        const Vec2 normal(-line.direction.y(), line.direction.x());
+        const double h = std::abs((*near - line.centre).dot(normal));
+        const double d = std::abs((state_.transponder[t] - line.centre).dot(normal));
+        if (2.0 * h * d / std::max(problem_.obs[o].range_m, 1.0) > side_tolerance_m()) {
+          if (undecided != nullptr) {
+            Anchor other = anchor;
+            other.point = mirror(line, anchor.point);
+            undecided->push_back(Undecided{t, anchor, other});
+          }
+          continue;
+        }
+      }
+      anchors.push_back(anchor);
     }
     return anchors;
   }
+
+  double side_tolerance_m() const { return std::max(2.0 * sigma_, 0.05); }
 
   std::vector<Anchor> position_anchors(int t) const {
     std::vector<Anchor> anchors;
@@ -414,57 +721,112 @@ class Grower {
 
   // Locates cycle k from a located neighbour j (the vehicle moved little) or in closed form.
   bool try_locate_position(int k, int j) {
-    const std::vector<Anchor> anchors = transponder_anchors(k);
-    if (anchors.size() < 2) {
+    if (j < 0) {
+      // No neighbour to follow: the ranges alone must decide, mirror included.
+      const std::vector<Anchor> anchors = transponder_anchors(k, nullptr);
+      if (anchors.size() < 3) {
+        return false;
+      }
+      const LocatedPoint located = locate_point(anchors, loss_);
+      if (!located.ok || located.best.median_abs_residual > accept_median_ ||
+          weakest_information(located.best) < kMinPositionInformation ||
+          located.mirror_cost - located.best.cost < decisive_cost()) {
+        return false;
+      }
+      state_.position[k] = located.best.point;
+      state_.position_active[k] = 1;
+      return true;
+    }
+    Vec2 prediction = state_.position[j];
+    const int jj = j + (j > k ? 1 : -1);
+    if (jj >= 0 && jj < problem_.num_cycles() && state_.position_active[jj] != 0) {
+      prediction +=
+          (state_.position[j] - state_.position[jj]) * static_cast<double>(std::abs(k - j));
+    }
+    std::vector<Undecided> undecided;
+    const std::vector<Anchor> anchors = transponder_anchors(k, &prediction, &undecided);
+    constexpr std::size_t kMaxHypotheses = 3;
+    if (undecided.size() > kMaxHypotheses) {
+      undecided.resize(kMaxHypotheses);
+    }
+    // Three ranges at least, so that a wrong anchor shows in the residuals.
+    if (anchors.size() + undecided.size() < 3) {
+      if (getenv("LPRCAL_DEBUG2")) fprintf(stderr, "pos k=%d j=%d too few: %zu + %zu of %zu\n", k, j, anchors.size(), undecided.size(), visibility_.by_cycle[k].size());
       return false;
     }
-    std::vector<Vec2> starts;
-    double max_jump = 0.0;
-    if (j >= 0) {
-      Vec2 start = state_.position[j];
-      const int jj = j + (j > k ? 1 : -1);
-      if (jj >= 0 && jj < problem_.num_cycles() && state_.position_active[jj] != 0) {
-        start += (state_.position[j] - state_.position[jj]) * static_cast<double>(std::abs(k - j));
+    // Off the line an undecided transponder was seen from, both of its mirror
+    // images are tried; the ranges of this cycle vote for the side that fits.
+    const double prior_sigma = std::max(0.5 * typical_step_, 0.05);
+    const int combinations = 1 << undecided.size();
+    std::vector<PointFit> fits(combinations);
+    int best = -1;
+    for (int combination = 0; combination < combinations; ++combination) {
+      std::vector<Anchor> all = anchors;
+      for (std::size_t u = 0; u < undecided.size(); ++u) {
+        all.push_back(((combination >> u) & 1) != 0 ? undecided[u].mirrored
+                                                   : undecided[u].as_located);
       }
-      starts.push_back(start);
-      max_jump = 1.0 + 5.0 * typical_step_ * std::abs(k - j);
-    } else if (anchors.size() >= 3) {
-      const LinearFix fix = linear_multilateration(anchors);
-      for (int c = 0; c < fix.count; ++c) {
-        starts.push_back(fix.candidates[c]);
+      // Ranges enter the fit with unit weight, so the prior is weighted by
+      // (range sigma / prior sigma)^2: it holds only what the ranges leave free.
+      const double range_sigma = std::max(sigma_, 0.01);
+      fits[combination] = fit_point(all, prediction, loss_, 30, prediction,
+                                    (range_sigma * range_sigma) / (prior_sigma * prior_sigma));
+      if (fits[combination].point.allFinite() &&
+          (best < 0 || fits[combination].cost < fits[best].cost)) {
+        best = combination;
       }
     }
-    PointFit best;
-    bool have = false;
-    double second_cost = std::numeric_limits<double>::infinity();
-    for (const Vec2& start : starts) {
-      const PointFit fit = fit_point(anchors, start, loss_);
-      if (!fit.point.allFinite()) {
-        continue;
-      }
-      if (j >= 0 && (fit.point - state_.position[j]).norm() > max_jump) {
-        continue;
-      }
-      if (!have || fit.cost < best.cost) {
-        if (have) {
-          second_cost = best.cost;
+    if (best < 0) {
+      return false;
+    }
+    const PointFit& fit = fits[best];
+    const double max_jump = 1.0 + 5.0 * typical_step_ * std::abs(k - j);
+    if (getenv("LPRCAL_DEBUG2")) fprintf(stderr, "pos k=%d j=%d anchors %zu undecided %zu jump %.2f/%.2f median %.3f\n", k, j, anchors.size(), undecided.size(), (fit.point - state_.position[j]).norm(), max_jump, fit.median_abs_residual);
+    if ((fit.point - state_.position[j]).norm() > max_jump ||
+        fit.median_abs_residual > accept_median_) {
+      return false;
+    }
+    for (std::size_t u = 0; u < undecided.size(); ++u) {
+      double other = std::numeric_limits<double>::infinity();
+      for (int combination = 0; combination < combinations; ++combination) {
+        if ((((combination ^ best) >> u) & 1) != 0 && fits[combination].point.allFinite()) {
+          other = std::min(other, fits[combination].cost);
         }
-        best = fit;
-        have = true;
-      } else {
-        second_cost = std::min(second_cost, fit.cost);
       }
+      const double margin = std::min(other - fit.cost, 10.0 * decisive_cost());
+      const int t = undecided[u].transponder;
+      (((best >> u) & 1) != 0 ? votes_mirrored_[t] : votes_as_located_[t]) += margin;
     }
-    if (!have || best.median_abs_residual > accept_median_) {
-      return false;
-    }
-    // Without a neighbour, two mirror candidates must be told apart by the ranges.
-    if (j < 0 && starts.size() > 1 && second_cost - best.cost < 4.0 * loss_.scale * loss_.scale) {
-      return false;
-    }
-    state_.position[k] = best.point;
+    state_.position[k] = fit.point;
     state_.position_active[k] = 1;
     return true;
+  }
+
+  // Settles undecided sides once the votes of the positions off their line agree.
+  void settle_sides_by_votes() {
+    const double needed = 20.0 * decisive_cost();
+    for (int t = 0; t < problem_.num_transponders(); ++t) {
+      if (side_uncertain_[t] == 0) {
+        continue;
+      }
+      const double for_mirror = votes_mirrored_[t];
+      const double against = votes_as_located_[t];
+      if (std::max(for_mirror, against) < needed ||
+          std::min(for_mirror, against) > 0.2 * std::max(for_mirror, against)) {
+        continue;
+      }
+      if (getenv("LPRCAL_DEBUG")) fprintf(stderr, "settle T%d: for mirror %.3f against %.3f\n", problem_.transponder_ids[t], for_mirror, against);
+      if (for_mirror > against) {
+        state_.transponder[t] = mirror(side_line_[t], state_.transponder[t]);
+      }
+      const std::vector<Anchor> anchors = position_anchors(t);
+      const PointFit fit = fit_point(anchors, state_.transponder[t], loss_);
+      if (fit.point.allFinite()) {
+        state_.transponder[t] = fit.point;
+      }
+      side_uncertain_[t] = 0;
+      votes_mirrored_[t] = votes_as_located_[t] = 0.0;
+    }
   }
 
   bool try_locate_transponder(int t) {
@@ -476,23 +838,45 @@ class Grower {
     if (line.along_spread < 2.0) {
       return false;
     }
-    const LinearFix fix = linear_multilateration(anchors);
-    if (fix.count == 0) {
+    const LocatedPoint located = locate_point(anchors, loss_);
+    if (!located.ok || located.best.median_abs_residual > accept_median_) {
       return false;
     }
-    const PointFit first = fit_point(anchors, fix.candidates[0], loss_);
-    const PointFit second = fit_point(anchors, mirror(line, first.point), loss_);
-    const bool second_better = second.point.allFinite() && second.cost < first.cost;
-    const PointFit& best = second_better ? second : first;
-    const double other_cost = second_better ? first.cost : second.cost;
-    if (!best.point.allFinite() || best.median_abs_residual > accept_median_) {
+    const PointFit& best = located.best;
+    const double other_cost = located.mirror_cost;
+    // Seen from a narrow angle only, the transponder is poorly placed across the
+    // lines of sight; wait until the drive has seen it from further round.
+    const double anchor_sigma = std::max(1.5 * best.median_abs_residual, 3.0 * sigma_);
+    if (anchor_sigma / std::sqrt(std::max(weakest_information(best), 1e-12)) >
+        kMaxTransponderCrossSigma) {
       return false;
     }
+    if (getenv("LPRCAL_DEBUG")) fprintf(stderr, "locate T%d: anchors %zu along %.1f across %.1f cost %.4f mirror %.4f median %.3f lmin %.3f\n", problem_.transponder_ids[t], anchors.size(), line.along_spread, line.across_spread, best.cost, other_cost, best.median_abs_residual, Eigen::SelfAdjointEigenSolver<Mat2>(best.information).eigenvalues()(0));
     state_.transponder[t] = best.point;
     state_.transponder_active[t] = 1;
-    side_uncertain_[t] = (other_cost - best.cost < decisive_cost()) ? 1 : 0;
+    side_uncertain_[t] = side_decided(line, best.cost, other_cost) ? 0 : 1;
+    side_line_[t] = line;
     anchors_at_check_[t] = static_cast<int>(anchors.size());
     return true;
+  }
+
+  // Positions from lines of sight crossing at less than about 30 degrees drift
+  // along the bisector; they are left for a later round with more transponders.
+  static constexpr double kMinPositionInformation = 0.13;
+  static constexpr double kMaxTransponderCrossSigma = 0.5;  // metres
+
+  static double weakest_information(const PointFit& fit) {
+    return Eigen::SelfAdjointEigenSolver<Mat2>(fit.information).eigenvalues()(0);
+  }
+
+  // The side of a transponder is decided by how far the positions that see it
+  // stray from a straight line. Positions located from transponders ahead and
+  // behind carry cross-track errors of decimetres, so a bend of less than a few
+  // metres is no evidence, however well the ranges seem to fit.
+  static constexpr double kMinDecidingBend = 2.0;  // metres, across-track spread
+
+  bool side_decided(const Line& line, double best_cost, double mirror_cost) const {
+    return line.across_spread >= kMinDecidingBend && mirror_cost - best_cost >= decisive_cost();
   }
 
   double decisive_cost() const { return 12.5 * loss_.scale * loss_.scale; }
@@ -511,10 +895,14 @@ class Grower {
       const Line line = principal_line(anchors);
       const PointFit current = fit_point(anchors, state_.transponder[t], loss_);
       const PointFit flipped = fit_point(anchors, mirror(line, current.point), loss_);
-      const bool flip = flipped.point.allFinite() && flipped.cost < current.cost;
+      // Only a decided comparison moves it: on a straight stretch the two sides
+      // fit alike and the noise alone would pick one.
+      const bool decided = side_decided(line, std::min(current.cost, flipped.cost),
+                                        std::max(current.cost, flipped.cost));
+      const bool flip = decided && flipped.point.allFinite() && flipped.cost < current.cost;
       state_.transponder[t] = flip ? flipped.point : current.point;
-      const double margin = std::abs(flipped.cost - current.cost);
-      side_uncertain_[t] = margin < decisive_cost() ? 1 : 0;
+      side_uncertain_[t] = decided ? 0 : 1;
+      side_line_[t] = line;
     }
   }
 
@@ -533,12 +921,15 @@ class Grower {
           changed |= try_locate_position(k, j);
         }
       }
+      if (g_debug_hook) g_debug_hook(state_, "fwd");
       for (int k = n - 1; k >= 0; --k) {
         if (state_.position_active[k] == 0) {
           const int j = (k + 1 < n && state_.position_active[k + 1] != 0) ? k + 1 : -1;
           changed |= try_locate_position(k, j);
         }
       }
+      if (g_debug_hook) g_debug_hook(state_, "bwd");
+      settle_sides_by_votes();
       // Transponders, best observed first.
       std::vector<std::pair<int, int>> order;
       for (int t = 0; t < p; ++t) {
@@ -549,13 +940,16 @@ class Grower {
       std::sort(order.begin(), order.end());
       for (const auto& [negative_count, t] : order) {
         changed |= try_locate_transponder(t);
+        if (g_debug_hook && state_.transponder_active[t]) g_debug_hook(state_, side_uncertain_[t] ? "T?" : "T");
       }
       recheck_sides();
       const bool grew_enough = located_positions() > positions_at_refine * 13 / 10 ||
                                located_transponders() >= transponders_at_refine + 2;
       if (grew_enough || (!changed && (located_positions() != positions_at_refine ||
                                        located_transponders() != transponders_at_refine))) {
+        if (g_debug_hook) g_debug_hook(state_, "before refine");
         joint_refine(30);
+        if (g_debug_hook) g_debug_hook(state_, "after refine");
         for (int t = 0; t < p; ++t) {
           anchors_at_check_[t] = side_uncertain_[t] != 0 ? 0 : anchors_at_check_[t];
         }
@@ -569,6 +963,76 @@ class Grower {
         changed = changed || progressed;
       }
       if (!changed) {
+        break;
+      }
+    }
+  }
+
+  // Alternating resection and intersection over everything located: each
+  // transponder is located afresh from all positions that see it (mirror image
+  // included) and kept where that fits better, then each position from all
+  // transponders it sees. Most of both are right after the growth, so the few
+  // that went astray (a side chosen on a straight stretch, a position led off
+  // by one) are outvoted under the robust loss.
+  void polish() {
+    for (int pass = 0; pass < 12; ++pass) {
+      int changed = 0;
+      for (int t = 0; t < problem_.num_transponders(); ++t) {
+        if (t == gauge_[0] || t == gauge_[1]) {
+          continue;
+        }
+        const std::vector<Anchor> anchors = position_anchors(t);
+        if (anchors.size() < 6) {
+          continue;
+        }
+        const LocatedPoint located = locate_point(anchors, loss_);
+        if (!located.ok || located.best.median_abs_residual > accept_median_) {
+          continue;
+        }
+        const bool active = state_.transponder_active[t] != 0;
+        const PointFit current =
+            active ? fit_point(anchors, state_.transponder[t], loss_) : PointFit{};
+        if (!active || located.best.cost < current.cost - decisive_cost()) {
+          state_.transponder[t] = located.best.point;
+          state_.transponder_active[t] = 1;
+          ++changed;
+        } else {
+          state_.transponder[t] = current.point;
+        }
+        side_uncertain_[t] = 0;
+      }
+      for (int k = 0; k < problem_.num_cycles(); ++k) {
+        std::vector<Anchor> anchors;
+        for (int o : visibility_.by_cycle[k]) {
+          const int t = problem_.obs[o].transponder;
+          if (state_.transponder_active[t] != 0) {
+            anchors.push_back(Anchor{state_.transponder[t], problem_.obs[o].range_m,
+                                     problem_.height_difference[t]});
+          }
+        }
+        if (anchors.size() < 3) {
+          continue;
+        }
+        const bool active = state_.position_active[k] != 0;
+        const PointFit current =
+            active ? fit_point(anchors, state_.position[k], loss_) : PointFit{};
+        if (active && current.median_abs_residual <= 3.0 * loss_.scale) {
+          state_.position[k] = current.point;
+          continue;
+        }
+        const LocatedPoint located = locate_point(anchors, loss_);
+        if (located.ok && located.best.median_abs_residual <= accept_median_ &&
+            located.mirror_cost - located.best.cost >= decisive_cost() &&
+            (!active || located.best.cost < current.cost)) {
+          state_.position[k] = located.best.point;
+          state_.position_active[k] = 1;
+          ++changed;
+        }
+      }
+      if (g_debug_hook) g_debug_hook(state_, "polish");
+      joint_refine(30);
+      drop_misfit_positions();
+      if (changed == 0) {
         break;
       }
     }
@@ -603,6 +1067,9 @@ class Grower {
   double typical_step_ = 2.0;
   std::array<int, 2> gauge_{0, 1};
   std::vector<char> side_uncertain_;
+  std::vector<Line> side_line_;  // the line each undecided transponder was seen from
+  std::vector<double> votes_mirrored_;  // evidence from positions off that line
+  std::vector<double> votes_as_located_;
   std::vector<int> anchors_at_check_;
 };
 
