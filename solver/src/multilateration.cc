@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 
 namespace lprcal::internal {
@@ -167,8 +168,79 @@ PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const 
   return fit;
 }
 
+int consensus_score(const std::vector<Anchor>& anchors, const Vec2& point, double inlier_limit) {
+  int score = 0;
+  for (const Anchor& a : anchors) {
+    const Vec2 d = point - a.point;
+    const double e = std::sqrt(d.squaredNorm() + a.dz * a.dz) - a.range_m;
+    if (std::abs(e) <= inlier_limit) {
+      ++score;
+    } else if (e > 0.0) {
+      score -= 2;  // measured shorter than the point allows: no reflection does that
+    }
+  }
+  return score;
+}
+
+namespace {
+
+// Hypothesise and test (RANSAC) over triples of anchors: multipath can
+// lengthen a third of one transponder's ranges for a while, and a start from
+// all of them lands between the two explanations. The triple whose closed-form
+// point agrees with the most ranges wins. Deterministic: the triples are drawn
+// by a fixed-seed generator.
+bool consensus_start(const std::vector<Anchor>& anchors, double inlier_limit, Vec2* start) {
+  constexpr int kTrials = 60;
+  const std::size_t n = anchors.size();
+  if (n < 8) {
+    return false;
+  }
+  std::uint64_t state = 0x9e3779b97f4a7c15ULL ^ n;
+  auto next = [&state, n]() {
+    state ^= state << 13;
+    state ^= state >> 7;
+    state ^= state << 17;
+    return static_cast<std::size_t>(state % n);
+  };
+  int best_count = -1;
+  for (int trial = 0; trial < kTrials; ++trial) {
+    const std::vector<Anchor> triple{anchors[next()], anchors[next()], anchors[next()]};
+    const LinearFix fix = linear_multilateration(triple);
+    for (int c = 0; c < fix.count; ++c) {
+      const int count = consensus_score(anchors, fix.candidates[c], inlier_limit);
+      if (count > best_count) {
+        best_count = count;
+        *start = fix.candidates[c];
+      }
+    }
+  }
+  return best_count >= 3;
+}
+
+}  // namespace
+
 LocatedPoint locate_point(const std::vector<Anchor>& anchors, const RobustLoss& loss) {
   LocatedPoint located;
+  // Candidates are ranked by consensus first, robust cost second: with one
+  // side of the ranges lengthened by a long burst of multipath, the robust
+  // cost alone can prefer a point between the two explanations.
+  const double inlier_limit = 3.0 * loss.scale;
+  int best_score = std::numeric_limits<int>::min();
+  auto consider = [&](const PointFit& fit) {
+    if (!fit.point.allFinite()) {
+      return;
+    }
+    const int score = consensus_score(anchors, fit.point, inlier_limit);
+    if (!located.ok || score > best_score || (score == best_score && fit.cost < located.best.cost)) {
+      located.best = fit;
+      located.ok = true;
+      best_score = score;
+    }
+  };
+  Vec2 consensus;
+  if (consensus_start(anchors, inlier_limit, &consensus)) {
+    consider(fit_point(anchors, consensus, loss));
+  }
   std::vector<Anchor> inliers = anchors;
   for (int pass = 0; pass < 3; ++pass) {
     const LinearFix fix = linear_multilateration(inliers);
@@ -176,11 +248,7 @@ LocatedPoint locate_point(const std::vector<Anchor>& anchors, const RobustLoss& 
     for (int c = 0; c < fix.count; ++c) {
       for (int side = 0; side < 2; ++side) {
         const Vec2 start = side == 0 ? fix.candidates[c] : mirror(line, fix.candidates[c]);
-        const PointFit fit = fit_point(anchors, start, loss);
-        if (fit.point.allFinite() && (!located.ok || fit.cost < located.best.cost)) {
-          located.best = fit;
-          located.ok = true;
-        }
+        consider(fit_point(anchors, start, loss));
       }
     }
     if (!located.ok) {

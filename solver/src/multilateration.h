@@ -51,6 +51,11 @@ PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const 
                    int max_iterations = 30, const Vec2& prior = Vec2::Zero(),
                    double prior_weight = 0.0);
 
+// Ranges that agree with `point` within `inlier_limit`, less two for each
+// that is shorter than the point allows: reflections only ever lengthen a
+// range, so a short one speaks against the point, a long one hardly at all.
+int consensus_score(const std::vector<Anchor>& anchors, const Vec2& point, double inlier_limit);
+
 // Locates a point from anchors alone: closed form, robust fit, the same from
 // the mirror image about the anchors' line, and once more from the closed
 // form of the anchors that fit (so a few wild ranges do not pick the start).

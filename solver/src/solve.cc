@@ -194,8 +194,9 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
       internal::compute_start_values(problem, allowed, start_options, &state);
   summary.start_seconds = seconds_since(started);
 
-  if (start.ok &&
-      start.alignment.other_mirror_rms_m <= 3.0 * (site.tolerance_m + start.alignment.rms_m)) {
+  const double frame_limit = 3.0 * site.tolerance_m;
+  if (start.ok && start.alignment.rms_m <= frame_limit &&
+      start.alignment.other_mirror_rms_m <= frame_limit + 3.0 * start.alignment.rms_m) {
     char detail[160];
     std::snprintf(detail, sizeof detail,
                   "the known coordinates fit the survey and its mirror image alike (rms %.3f m "
@@ -203,7 +204,20 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
                   start.alignment.rms_m, start.alignment.other_mirror_rms_m);
     throw InputError(site.source.empty() ? "site" : site.source, 0, "transponder", detail);
   }
-  if (start.ok) {
+  internal::StartResult checked = start;
+  if (checked.ok && checked.alignment.rms_m > frame_limit) {
+    // The start values disagree with the known coordinates: either the start
+    // pipeline went wrong on this drive or a known coordinate is wrong. Neither
+    // may be hidden by forcing the coordinates and refining.
+    char detail[200];
+    std::snprintf(detail, sizeof detail,
+                  "the start values do not fit the known coordinates (rms misfit %.3f m after the "
+                  "best rigid motion): the drive could not be reconstructed reliably",
+                  checked.alignment.rms_m);
+    checked.ok = false;
+    checked.message = detail;
+  }
+  if (checked.ok) {
     for (int t = 0; t < problem.num_transponders(); ++t) {
       for (int c = 0; c < 2; ++c) {
         if (problem.fixed[t][c]) {
@@ -225,6 +239,16 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
     }
     report("residual test", 0.7);
     summary.ranges_rejected = reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
+    // Multipath takes a few per cent of a transponder's ranges; losing a quarter
+    // means the transponder itself is misplaced. Place it afresh and test again.
+    constexpr double kMisplacedShare = 0.25;
+    if (internal::relocate_mostly_rejected(problem, allowed, kMisplacedShare, flip_scale,
+                                           &state) > 0) {
+      std::fill(allowed.begin(), allowed.end(), 1);
+      run_refinement(problem, options, allowed, sigma, &state, &summary.linear_solver);
+      summary.ranges_rejected =
+          reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
+    }
     deactivate_underdetermined(problem, allowed, &state);
     report("final refine", 0.75);
     const double initial_cost = summary.initial_cost;
@@ -237,7 +261,7 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
     summary.refine_seconds = seconds_since(refine_started);
   } else {
     summary.termination = TerminationType::kNoConvergence;
-    summary.message = start.message;
+    summary.message = checked.message;
     std::fill(state.transponder_active.begin(), state.transponder_active.end(), 0);
     std::fill(state.position_active.begin(), state.position_active.end(), 0);
   }

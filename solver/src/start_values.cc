@@ -2,7 +2,6 @@
 
 #include <Eigen/Dense>
 #include <cstdio>
-#include <cstdlib>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -15,7 +14,6 @@
 
 namespace lprcal::internal {
 
-void (*g_debug_hook)(const State&, const char*) = nullptr;  // DEBUG
 
 namespace {
 
@@ -485,7 +483,7 @@ class Grower {
         threads_(options.threads),
         state_(*state),
         loss_{Loss::kCauchy, std::max(3.0 * options.range_sigma_m, 0.1)},
-        accept_median_(std::max(10.0 * options.range_sigma_m, 0.3)) {}
+        accept_median_(std::max(5.0 * options.range_sigma_m, 0.15)) {}
 
   StartResult run() {
     StartResult result;
@@ -496,7 +494,6 @@ class Grower {
     std::vector<BlockSolution> good;
     for (const Block& block : blocks) {
       BlockSolution solution = solve_block(problem_, visibility_, block, sigma_, threads_);
-      if (g_debug_hook) { char b[64]; snprintf(b, 64, "cand ok=%d score %.2f p75 %.3f", solution.ok, solution.score, solution.residual_p75); g_debug_hook(solution.state, b); }
       if (solution.ok && solution.score >= kMinBlockSpread) {
         solution.transponders = block.transponders;
         for (int t : block.transponders) {
@@ -524,12 +521,12 @@ class Grower {
     }
     gauge_ = fix_gauge(located, &state_);
     side_uncertain_.assign(problem_.num_transponders(), 0);
+    position_firm_.assign(problem_.num_cycles(), 0);
     for (int k = 0; k < problem_.num_cycles(); ++k) {
       try_locate_position(k, -1);
     }
     joint_refine(50);
     drop_misfit_positions();
-    if (g_debug_hook) g_debug_hook(state_, "block");
     side_line_.assign(problem_.num_transponders(), Line{});
     votes_mirrored_.assign(problem_.num_transponders(), 0.0);
     votes_as_located_.assign(problem_.num_transponders(), 0.0);
@@ -562,7 +559,7 @@ class Grower {
         std::count(state_.position_active.begin(), state_.position_active.end(), 1));
   }
 
-  static constexpr int kMaxBlocks = 400;
+  static constexpr int kMaxBlocks = 150;
   static constexpr double kMinBlockSpread = 3.0;  // metres, positions across their main line
 
   // Joins block solutions into one layout of transponders, starting from the
@@ -699,7 +696,7 @@ class Grower {
     std::vector<Anchor> anchors;
     for (int o : visibility_.by_transponder[t]) {
       const int k = problem_.obs_cycle[o];
-      if (state_.position_active[k] != 0) {
+      if (state_.position_active[k] != 0 && position_firm_[k] != 0) {
         anchors.push_back(
             Anchor{state_.position[k], problem_.obs[o].range_m, problem_.height_difference[t]});
       }
@@ -735,6 +732,7 @@ class Grower {
       }
       state_.position[k] = located.best.point;
       state_.position_active[k] = 1;
+      position_firm_[k] = 1;
       return true;
     }
     Vec2 prediction = state_.position[j];
@@ -751,7 +749,6 @@ class Grower {
     }
     // Three ranges at least, so that a wrong anchor shows in the residuals.
     if (anchors.size() + undecided.size() < 3) {
-      if (getenv("LPRCAL_DEBUG2")) fprintf(stderr, "pos k=%d j=%d too few: %zu + %zu of %zu\n", k, j, anchors.size(), undecided.size(), visibility_.by_cycle[k].size());
       return false;
     }
     // Off the line an undecided transponder was seen from, both of its mirror
@@ -781,12 +778,16 @@ class Grower {
     }
     const PointFit& fit = fits[best];
     const double max_jump = 1.0 + 5.0 * typical_step_ * std::abs(k - j);
-    if (getenv("LPRCAL_DEBUG2")) fprintf(stderr, "pos k=%d j=%d anchors %zu undecided %zu jump %.2f/%.2f median %.3f\n", k, j, anchors.size(), undecided.size(), (fit.point - state_.position[j]).norm(), max_jump, fit.median_abs_residual);
     if ((fit.point - state_.position[j]).norm() > max_jump ||
         fit.median_abs_residual > accept_median_) {
       return false;
     }
-    for (std::size_t u = 0; u < undecided.size(); ++u) {
+    // With fewer than two settled transponders some choice of mirror images
+    // always fits: the position carries the track on, but it is soft, neither
+    // placing transponders nor voting, lest a drifting track spread its error.
+    const bool firm = anchors.size() >= 2;
+    position_firm_[k] = firm ? 1 : 0;
+    for (std::size_t u = 0; firm && u < undecided.size(); ++u) {
       double other = std::numeric_limits<double>::infinity();
       for (int combination = 0; combination < combinations; ++combination) {
         if ((((combination ^ best) >> u) & 1) != 0 && fits[combination].point.allFinite()) {
@@ -815,7 +816,6 @@ class Grower {
           std::min(for_mirror, against) > 0.2 * std::max(for_mirror, against)) {
         continue;
       }
-      if (getenv("LPRCAL_DEBUG")) fprintf(stderr, "settle T%d: for mirror %.3f against %.3f\n", problem_.transponder_ids[t], for_mirror, against);
       if (for_mirror > against) {
         state_.transponder[t] = mirror(side_line_[t], state_.transponder[t]);
       }
@@ -851,7 +851,6 @@ class Grower {
         kMaxTransponderCrossSigma) {
       return false;
     }
-    if (getenv("LPRCAL_DEBUG")) fprintf(stderr, "locate T%d: anchors %zu along %.1f across %.1f cost %.4f mirror %.4f median %.3f lmin %.3f\n", problem_.transponder_ids[t], anchors.size(), line.along_spread, line.across_spread, best.cost, other_cost, best.median_abs_residual, Eigen::SelfAdjointEigenSolver<Mat2>(best.information).eigenvalues()(0));
     state_.transponder[t] = best.point;
     state_.transponder_active[t] = 1;
     side_uncertain_[t] = side_decided(line, best.cost, other_cost) ? 0 : 1;
@@ -921,14 +920,12 @@ class Grower {
           changed |= try_locate_position(k, j);
         }
       }
-      if (g_debug_hook) g_debug_hook(state_, "fwd");
       for (int k = n - 1; k >= 0; --k) {
         if (state_.position_active[k] == 0) {
           const int j = (k + 1 < n && state_.position_active[k + 1] != 0) ? k + 1 : -1;
           changed |= try_locate_position(k, j);
         }
       }
-      if (g_debug_hook) g_debug_hook(state_, "bwd");
       settle_sides_by_votes();
       // Transponders, best observed first.
       std::vector<std::pair<int, int>> order;
@@ -940,16 +937,13 @@ class Grower {
       std::sort(order.begin(), order.end());
       for (const auto& [negative_count, t] : order) {
         changed |= try_locate_transponder(t);
-        if (g_debug_hook && state_.transponder_active[t]) g_debug_hook(state_, side_uncertain_[t] ? "T?" : "T");
       }
       recheck_sides();
       const bool grew_enough = located_positions() > positions_at_refine * 13 / 10 ||
                                located_transponders() >= transponders_at_refine + 2;
       if (grew_enough || (!changed && (located_positions() != positions_at_refine ||
                                        located_transponders() != transponders_at_refine))) {
-        if (g_debug_hook) g_debug_hook(state_, "before refine");
         joint_refine(30);
-        if (g_debug_hook) g_debug_hook(state_, "after refine");
         for (int t = 0; t < p; ++t) {
           anchors_at_check_[t] = side_uncertain_[t] != 0 ? 0 : anchors_at_check_[t];
         }
@@ -985,16 +979,19 @@ class Grower {
         if (anchors.size() < 6) {
           continue;
         }
+        const bool active = state_.transponder_active[t] != 0;
+        if (!active) {
+          // New ones pass the growth's tests (spread, cross-range sigma) first.
+          changed += try_locate_transponder(t) ? 1 : 0;
+          continue;
+        }
         const LocatedPoint located = locate_point(anchors, loss_);
         if (!located.ok || located.best.median_abs_residual > accept_median_) {
           continue;
         }
-        const bool active = state_.transponder_active[t] != 0;
-        const PointFit current =
-            active ? fit_point(anchors, state_.transponder[t], loss_) : PointFit{};
-        if (!active || located.best.cost < current.cost - decisive_cost()) {
+        const PointFit current = fit_point(anchors, state_.transponder[t], loss_);
+        if (located.best.cost < current.cost - decisive_cost()) {
           state_.transponder[t] = located.best.point;
-          state_.transponder_active[t] = 1;
           ++changed;
         } else {
           state_.transponder[t] = current.point;
@@ -1018,6 +1015,7 @@ class Grower {
             active ? fit_point(anchors, state_.position[k], loss_) : PointFit{};
         if (active && current.median_abs_residual <= 3.0 * loss_.scale) {
           state_.position[k] = current.point;
+          position_firm_[k] = 1;
           continue;
         }
         const LocatedPoint located = locate_point(anchors, loss_);
@@ -1026,10 +1024,10 @@ class Grower {
             (!active || located.best.cost < current.cost)) {
           state_.position[k] = located.best.point;
           state_.position_active[k] = 1;
+          position_firm_[k] = 1;
           ++changed;
         }
       }
-      if (g_debug_hook) g_debug_hook(state_, "polish");
       joint_refine(30);
       drop_misfit_positions();
       if (changed == 0) {
@@ -1067,6 +1065,7 @@ class Grower {
   double typical_step_ = 2.0;
   std::array<int, 2> gauge_{0, 1};
   std::vector<char> side_uncertain_;
+  std::vector<char> position_firm_;  // located from two settled transponders or more
   std::vector<Line> side_line_;  // the line each undecided transponder was seen from
   std::vector<double> votes_mirrored_;  // evidence from positions off that line
   std::vector<double> votes_as_located_;
@@ -1105,6 +1104,43 @@ int flip_mirrored_transponders(const Problem& problem, const std::vector<char>& 
     }
   }
   return flipped;
+}
+
+int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& allowed,
+                             double share, double loss_scale_m, State* state) {
+  const RobustLoss loss{Loss::kCauchy, loss_scale_m};
+  const Visibility all = build_visibility(problem, {});
+  int moved = 0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (state->transponder_active[t] == 0 || problem.fixed[t][0] || problem.fixed[t][1]) {
+      continue;
+    }
+    std::vector<Anchor> anchors;
+    int rejected = 0;
+    for (int o : all.by_transponder[t]) {
+      const int k = problem.obs_cycle[o];
+      if (state->position_active[k] == 0) {
+        continue;
+      }
+      anchors.push_back(
+          Anchor{state->position[k], problem.obs[o].range_m, problem.height_difference[t]});
+      rejected += allowed[o] == 0 ? 1 : 0;
+    }
+    if (anchors.size() < 6 || rejected <= share * static_cast<double>(anchors.size())) {
+      continue;
+    }
+    const LocatedPoint located = locate_point(anchors, loss);
+    const PointFit current = fit_point(anchors, state->transponder[t], loss);
+    const double limit = 3.0 * loss_scale_m;
+    if (located.ok &&
+        consensus_score(anchors, located.best.point, limit) >
+            consensus_score(anchors, current.point, limit) &&
+        (located.best.point - current.point).norm() > loss_scale_m) {
+      state->transponder[t] = located.best.point;
+      ++moved;
+    }
+  }
+  return moved;
 }
 
 Alignment align_to_known_coordinates(const Problem& problem, State* state) {

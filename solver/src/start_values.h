@@ -19,6 +19,14 @@ struct StartOptions {
   int threads = 1;
 };
 
+// Transponders that lost more than `share` of their ranges in the residual
+// test sit in a wrong local minimum more often than in a burst of multipath:
+// each is located afresh from all located positions that see it (mirror
+// image included) and moved there if that fits its ranges better. Returns the
+// number moved.
+int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& allowed,
+                             double share, double loss_scale_m, State* state);
+
 // Rigid motion, optionally mirrored, that best maps `state` onto the known
 // coordinates; applied to the state. Reports the rms misfit of the known
 // values, and that of the best motion with the other handedness: if both fit,
