@@ -61,25 +61,29 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
+// Refines with `objective` over the allowed ranges. The screening passes use
+// the robust range objective whatever the user chose; the final pass uses the
+// chosen objective and loss.
 internal::LmResult run_refinement(const Problem& problem, const SolveOptions& options,
-                                  const std::vector<char>& allowed, double sigma, State* state,
-                                  std::string* solver_name) {
+                                  Objective objective, Loss loss, const std::vector<char>& allowed,
+                                  double sigma, State* state, std::string* solver_name) {
   internal::LmOptions lm;
   lm.max_iterations = options.max_iterations;
   lm.function_tolerance = options.function_tolerance;
   lm.parameter_tolerance = options.parameter_tolerance;
-  const bool seed = options.objective == Objective::kSeed;
+  const bool seed = objective == Objective::kSeed;
+  // The seed objective holds the known coordinates by its quartic penalty, not by elimination.
   const ActiveSet active = ActiveSet::from_state(problem, *state, allowed, /*fix_known=*/!seed);
   internal::SchurSolver solver(problem, active, options.linear_solver, options.dense_limit,
                                options.threads);
   *solver_name = solver.linear_solver_name();
   if (seed) {
-    const internal::SeedObjective objective(problem, options.seed_gamma);
-    return internal::levenberg_marquardt(problem, active, objective, solver, lm, state);
+    const internal::SeedObjective seed_objective(problem, options.seed_gamma);
+    return internal::levenberg_marquardt(problem, active, seed_objective, solver, lm, state);
   }
-  const internal::RangeObjective objective(
-      problem, internal::RobustLoss{options.loss, options.loss_scale_sigmas * sigma});
-  return internal::levenberg_marquardt(problem, active, objective, solver, lm, state);
+  const internal::RangeObjective range_objective(
+      problem, internal::RobustLoss{loss, options.loss_scale_sigmas * sigma});
+  return internal::levenberg_marquardt(problem, active, range_objective, solver, lm, state);
 }
 
 // Residual test: ranges far from the fitted geometry (multipath, gross errors)
@@ -226,18 +230,21 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
       }
     }
     deactivate_underdetermined(problem, allowed, &state);
-    report("refine", 0.3);
+    const State start_state = state;
+    report("screening", 0.3);
     const auto refine_started = std::chrono::steady_clock::now();
-    internal::LmResult lm =
-        run_refinement(problem, options, allowed, sigma, &state, &summary.linear_solver);
-    summary.initial_cost = lm.initial_cost;
+    auto screen = [&]() {
+      return run_refinement(problem, options, Objective::kRange, Loss::kCauchy, allowed, sigma,
+                            &state, &summary.linear_solver);
+    };
+    internal::LmResult lm = screen();
     // A transponder trapped in its mirror image is a local minimum no descent leaves.
     const double flip_scale = options.loss_scale_sigmas * sigma;
     if (lm.termination != TerminationType::kFailure &&
         internal::flip_mirrored_transponders(problem, allowed, flip_scale, &state) > 0) {
-      lm = run_refinement(problem, options, allowed, sigma, &state, &summary.linear_solver);
+      screen();
     }
-    report("residual test", 0.7);
+    report("residual test", 0.6);
     summary.ranges_rejected = reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
     // Multipath takes a few per cent of a transponder's ranges; losing a quarter
     // means the transponder itself is misplaced. Place it afresh and test again.
@@ -245,15 +252,21 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
     if (internal::relocate_mostly_rejected(problem, allowed, kMisplacedShare, flip_scale,
                                            &state) > 0) {
       std::fill(allowed.begin(), allowed.end(), 1);
-      run_refinement(problem, options, allowed, sigma, &state, &summary.linear_solver);
+      screen();
       summary.ranges_rejected =
           reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
     }
     deactivate_underdetermined(problem, allowed, &state);
     report("final refine", 0.75);
-    const double initial_cost = summary.initial_cost;
-    lm = run_refinement(problem, options, allowed, sigma, &state, &summary.linear_solver);
-    summary.initial_cost = initial_cost;
+    if (options.objective == Objective::kSeed) {
+      // The paper's F is minimised from the start values, on the ranges the
+      // screening kept (the paper smoothed multipath away before its Newton).
+      state.transponder = start_state.transponder;
+      state.position = start_state.position;
+    }
+    lm = run_refinement(problem, options, options.objective, options.loss, allowed, sigma, &state,
+                        &summary.linear_solver);
+    summary.initial_cost = lm.initial_cost;
     summary.iterations = lm.iterations;
     summary.final_cost = lm.final_cost;
     summary.termination = lm.termination;
