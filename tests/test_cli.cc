@@ -331,11 +331,11 @@ class CliTest : public ::testing::Test {
       ExpectOneErrorLine(run.err, expected);
       EXPECT_EQ(Changes(before, TakeSnapshot(work_)), "");
       if (outputs_exist) {
-        EXPECT_EQ(ReadFile(table_), kOldTable);
-        EXPECT_EQ(ReadFile(trajectory_), kOldTrajectory);
+        EXPECT_TRUE(ReadFile(table_) == kOldTable) << table_ << " was changed";
+        EXPECT_TRUE(ReadFile(trajectory_) == kOldTrajectory) << trajectory_ << " was changed";
       } else {
-        EXPECT_FALSE(fs::exists(table_));
-        EXPECT_FALSE(fs::exists(trajectory_));
+        EXPECT_FALSE(fs::exists(table_)) << table_ << " was written";
+        EXPECT_FALSE(fs::exists(trajectory_)) << trajectory_ << " was written";
       }
     }
   }
@@ -500,7 +500,7 @@ TEST_F(CliDriveInput, MissingFile) {
 TEST_F(CliDriveInput, NoUsableRanges) {
   for (std::size_t i = 1; i < lines_.size(); ++i) {
     std::vector<std::string> fields = SplitFields(lines_[i]);
-    fields[error_column_] = "1";
+    fields[error_column_] = std::string(1, '1');
     lines_[i] = JoinFields(fields);
   }
   WriteLines(drive_, lines_);

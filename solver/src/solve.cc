@@ -11,6 +11,7 @@
 
 #include "block_system.h"
 #include "levenberg_marquardt.h"
+#include "multilateration.h"
 #include "lprcal/error.h"
 #include "objectives.h"
 #include "problem.h"
@@ -164,6 +165,53 @@ void deactivate_underdetermined(const Problem& problem, const std::vector<char>&
   }
 }
 
+// Consistency with all the data, not just the ranges kept: a reconstruction
+// in a wrong local minimum fits its own ranges (the residual test removed the
+// rest) but leaves many cycles that no position explains. Returns the share
+// of cycles with three or more ranges to located transponders that neither
+// their located position nor a fresh multilateration explains.
+double unexplained_cycle_share(const Problem& problem, const State& state, double sigma) {
+  const double limit = std::max(4.0 * sigma, 0.1);
+  const internal::RobustLoss loss{Loss::kCauchy, limit};
+  int eligible = 0;
+  int unexplained = 0;
+  std::vector<internal::Anchor> anchors;
+  std::vector<double> residuals;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    anchors.clear();
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      const int t = problem.obs[o].transponder;
+      if (state.transponder_active[t] != 0) {
+        anchors.push_back(internal::Anchor{state.transponder[t], problem.obs[o].range_m,
+                                           problem.height_difference[t]});
+      }
+    }
+    if (anchors.size() < 3) {
+      continue;
+    }
+    ++eligible;
+    Vec2 point = state.position[k];
+    if (state.position_active[k] == 0) {
+      const internal::LocatedPoint located = internal::locate_point(anchors, loss);
+      if (!located.ok) {
+        ++unexplained;
+        continue;
+      }
+      point = located.best.point;
+    }
+    // Explained: at least three ranges, and most of them, agree with the position.
+    int agreeing = 0;
+    for (const internal::Anchor& a : anchors) {
+      const Vec2 d = point - a.point;
+      agreeing += std::abs(std::sqrt(d.squaredNorm() + a.dz * a.dz) - a.range_m) <= limit;
+    }
+    if (agreeing < 3 || 2 * agreeing < static_cast<int>(anchors.size())) {
+      ++unexplained;
+    }
+  }
+  return eligible > 0 ? static_cast<double>(unexplained) / eligible : 0.0;
+}
+
 }  // namespace
 
 Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
@@ -277,6 +325,20 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
     summary.message = checked.message;
     std::fill(state.transponder_active.begin(), state.transponder_active.end(), 0);
     std::fill(state.position_active.begin(), state.position_active.end(), 0);
+  }
+
+  if (summary.termination == TerminationType::kConvergence) {
+    summary.unexplained_cycle_share = unexplained_cycle_share(problem, state, sigma);
+    constexpr double kMaxUnexplained = 0.05;
+    if (summary.unexplained_cycle_share > kMaxUnexplained) {
+      char detail[200];
+      std::snprintf(detail, sizeof detail,
+                    "%.0f %% of the cycles with three or more ranges fit no position of the "
+                    "reconstruction: it is not a consistent survey of this drive",
+                    100.0 * summary.unexplained_cycle_share);
+      summary.termination = TerminationType::kNoConvergence;
+      summary.message = detail;
+    }
   }
 
   report("covariance", 0.9);

@@ -1,7 +1,6 @@
 #include "start_values.h"
 
 #include <Eigen/Dense>
-#include <cstdio>
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -532,7 +531,7 @@ class Grower {
     votes_as_located_.assign(problem_.num_transponders(), 0.0);
     anchors_at_check_.assign(problem_.num_transponders(), 0);
     grow();
-    polish();
+    polish(12);
     // Final joint refinement in our own frame, with mirror tests until stable.
     joint_refine(100);
     for (int round = 0; round < 3; ++round) {
@@ -968,8 +967,8 @@ class Grower {
   // transponders it sees. Most of both are right after the growth, so the few
   // that went astray (a side chosen on a straight stretch, a position led off
   // by one) are outvoted under the robust loss.
-  void polish() {
-    for (int pass = 0; pass < 12; ++pass) {
+  void polish(int max_passes) {
+    for (int pass = 0; pass < max_passes; ++pass) {
       int changed = 0;
       for (int t = 0; t < problem_.num_transponders(); ++t) {
         if (t == gauge_[0] || t == gauge_[1]) {
@@ -1164,8 +1163,14 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state) {
   for (const Known& k : known) {
     ++axis_count[k.axis];
   }
+  int known_transponders = 0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    known_transponders +=
+        state->transponder_active[t] != 0 && (problem.fixed[t][0] || problem.fixed[t][1]);
+  }
   Alignment alignment;
-  if (axis_count[0] == 0 || axis_count[1] == 0) {
+  // The same rule as the site check, over the located ones: fewer leave a mirror free.
+  if (axis_count[0] < 2 || axis_count[1] < 2 || known_transponders < 3) {
     alignment.rms_m = alignment.other_mirror_rms_m = std::numeric_limits<double>::infinity();
     return alignment;
   }
@@ -1258,8 +1263,15 @@ StartResult compute_start_values(const Problem& problem, const std::vector<char>
   }
   result.alignment = align_to_known_coordinates(problem, state);
   if (!std::isfinite(result.alignment.rms_m)) {
+    std::string missing;
+    for (int t = 0; t < problem.num_transponders(); ++t) {
+      if ((problem.fixed[t][0] || problem.fixed[t][1]) && state->transponder_active[t] == 0) {
+        missing += (missing.empty() ? "" : ", ") + std::to_string(problem.transponder_ids[t]);
+      }
+    }
     result.ok = false;
-    result.message = "the transponders with known coordinates could not be located";
+    result.message = "the drive does not locate enough of the transponders with known "
+                     "coordinates to fix the frame (not located: " + missing + ")";
   }
   return result;
 }

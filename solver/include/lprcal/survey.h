@@ -70,6 +70,9 @@ struct Summary {
   int transponders_unobservable = 0;
   double residual_rms_m = 0.0;
   double variance_factor = 1.0;  // a-posteriori (sigma0 / range_sigma)^2
+  // Cycles with three or more ranges to located transponders that no position
+  // explains: near zero for a consistent survey.
+  double unexplained_cycle_share = 0.0;
 
   bool usable() const { return termination == TerminationType::kConvergence; }
   std::string one_line() const;

@@ -1,0 +1,663 @@
+// The objectives (gradients and Hessians against finite differences of their own costs),
+// Levenberg-Marquardt on both, the 95 % error radius and the single-point locators.
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "block_system.h"
+#include "levenberg_marquardt.h"
+#include "lprcal/drive.h"
+#include "lprcal/site.h"
+#include "lprcal/solve.h"
+#include "multilateration.h"
+#include "objectives.h"
+#include "problem.h"
+#include "uncertainty.h"
+
+namespace lprcal::internal {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+// The standard distributions are implementation-defined; these are not, so every platform
+// builds the same problems.
+class Rng {
+ public:
+  explicit Rng(std::uint64_t seed) : engine_(seed) {}
+  double uniform() { return static_cast<double>(engine_() >> 11) * 0x1.0p-53; }
+  double uniform(double low, double high) { return low + (high - low) * uniform(); }
+  double normal() {
+    const double u1 = 1.0 - uniform();  // (0, 1]: the logarithm stays finite
+    const double u2 = uniform();
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * kPi * u2);
+  }
+  int index(int count) { return static_cast<int>(engine_() % static_cast<std::uint64_t>(count)); }
+
+ private:
+  std::mt19937_64 engine_;
+};
+
+struct ProblemSpec {
+  int transponders = 6;
+  int cycles = 40;
+  int visible = 4;  // transponders ranged per cycle
+  double noise_m = 0.0;
+  std::uint64_t seed = 1;
+};
+
+struct TestProblem {
+  Problem problem;
+  State truth;
+};
+
+// Transponders scattered over a 60 m x 40 m yard, positions scattered inside it, each cycle
+// ranging `visible` distinct transponders. Transponder 1 is known fully, 2 by x, 3 by y: the
+// smallest site build_problem accepts.
+TestProblem make_problem(const ProblemSpec& spec) {
+  Rng rng(spec.seed);
+  Site site;
+  site.antenna_height_m = 2.0;
+  site.transponder_height_m = 4.0;
+  std::map<int, Vec2> transponder_truth;
+  for (int t = 0; t < spec.transponders; ++t) {
+    const int id = t + 1;
+    transponder_truth[id] = Vec2(rng.uniform(0.0, 60.0), rng.uniform(0.0, 40.0));
+    TransponderSpec entry;
+    entry.id = id;
+    entry.height_m = rng.uniform(3.5, 4.5);
+    if (t == 0 || t == 1) {
+      entry.x_m = transponder_truth[id].x();
+    }
+    if (t == 0 || t == 2) {
+      entry.y_m = transponder_truth[id].y();
+    }
+    site.transponders.push_back(entry);
+  }
+  Drive drive;
+  std::map<std::int64_t, Vec2> position_truth;
+  std::vector<int> order(spec.transponders);
+  for (int k = 0; k < spec.cycles; ++k) {
+    const std::int64_t cycle = 1000 + k;
+    const Vec2 b(rng.uniform(5.0, 55.0), rng.uniform(5.0, 35.0));
+    position_truth[cycle] = b;
+    for (int t = 0; t < spec.transponders; ++t) {
+      order[t] = t;
+    }
+    for (int j = 0; j < spec.visible; ++j) {
+      std::swap(order[j], order[j + rng.index(spec.transponders - j)]);
+      const int id = order[j] + 1;
+      const double dz = site.height_of(id) - site.antenna_height_m;
+      RangeMeasurement range;
+      range.transponder = id;
+      range.range_m = std::sqrt((transponder_truth[id] - b).squaredNorm() + dz * dz) +
+                      spec.noise_m * rng.normal();
+      range.cycle = cycle;
+      range.time_s = 0.5 * k;
+      drive.ranges.push_back(range);
+    }
+  }
+  TestProblem out;
+  out.problem = build_problem(drive, site);
+  out.truth.resize(out.problem);
+  for (int t = 0; t < out.problem.num_transponders(); ++t) {
+    out.truth.transponder[t] = transponder_truth[out.problem.transponder_ids[t]];
+    out.truth.transponder_active[t] = 1;
+  }
+  for (int k = 0; k < out.problem.num_cycles(); ++k) {
+    out.truth.position[k] = position_truth[out.problem.cycle_ids[k]];
+    out.truth.position_active[k] = 1;
+  }
+  return out;
+}
+
+// `state` with every coordinate moved by N(0, sigma^2); known coordinates stay put when
+// `keep_known`, as they do in a solve that holds them.
+State perturbed(const Problem& problem, const State& state, double sigma, bool keep_known,
+                std::uint64_t seed) {
+  Rng rng(seed);
+  State out = state;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      const double step = sigma * rng.normal();
+      if (!(keep_known && problem.fixed[t][c])) {
+        out.transponder[t](c) += step;
+      }
+    }
+  }
+  for (Vec2& b : out.position) {
+    b += sigma * Vec2(rng.normal(), rng.normal());
+  }
+  return out;
+}
+
+// One estimated coordinate: a transponder's (position == false) or a cycle's position's.
+struct Coordinate {
+  bool position = false;
+  int index = 0;
+  int axis = 0;
+};
+
+std::vector<Coordinate> free_coordinates(const Problem& problem, const ActiveSet& active) {
+  std::vector<Coordinate> out;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      if (active.transponder_free[2 * t + c] != 0) {
+        out.push_back({false, t, c});
+      }
+    }
+  }
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (active.position_active[k] != 0) {
+      out.push_back({true, k, 0});
+      out.push_back({true, k, 1});
+    }
+  }
+  return out;
+}
+
+double& coordinate_of(State& state, const Coordinate& x) {
+  return x.position ? state.position[x.index](x.axis) : state.transponder[x.index](x.axis);
+}
+
+// The gradient of a BlockSystem over the free coordinates, in free_coordinates() order.
+Eigen::VectorXd gradient_vector(const BlockSystem& system, const std::vector<Coordinate>& xs) {
+  Eigen::VectorXd g(xs.size());
+  for (std::size_t i = 0; i < xs.size(); ++i) {
+    g(i) = xs[i].position ? system.gb[xs[i].index](xs[i].axis) : system.gt[xs[i].index](xs[i].axis);
+  }
+  return g;
+}
+
+// The Hessian the blocks describe, over the free coordinates. Pairs without a block (two
+// transponders, two positions, or a transponder and a position no observation couples) are
+// zero: the structure claim is part of what the finite differences check.
+Eigen::MatrixXd hessian_matrix(const Problem& problem, const ActiveSet& active,
+                               const BlockSystem& system, const std::vector<Coordinate>& xs) {
+  const int size = static_cast<int>(xs.size());
+  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(size, size);
+  for (int i = 0; i < size; ++i) {
+    for (int j = 0; j < size; ++j) {
+      const Coordinate& a = xs[i];
+      const Coordinate& b = xs[j];
+      if (!a.position && !b.position && a.index == b.index) {
+        h(i, j) = system.tt[a.index](a.axis, b.axis);
+      } else if (a.position && b.position && a.index == b.index) {
+        h(i, j) = system.bb[a.index](a.axis, b.axis);
+      } else if (a.position != b.position) {
+        const Coordinate& t = a.position ? b : a;
+        const Coordinate& k = a.position ? a : b;
+        for (int o = problem.cycle_begin[k.index]; o < problem.cycle_begin[k.index + 1]; ++o) {
+          if (active.obs_used[o] != 0 && problem.obs[o].transponder == t.index) {
+            h(i, j) += system.tb[o](t.axis, k.axis);
+          }
+        }
+      }
+    }
+  }
+  return h;
+}
+
+// Five-point central difference: exact for polynomials up to degree four (the seed
+// objective's cost in any one coordinate), O(h^4) otherwise.
+template <typename Function>
+auto five_point(const Function& f, double h) {
+  return (8.0 * (f(h) - f(-h)) - (f(2.0 * h) - f(-2.0 * h))) / (12.0 * h);
+}
+
+Eigen::VectorXd numeric_gradient(const Objective& objective, const State& state,
+                                 const ActiveSet& active, const std::vector<Coordinate>& xs,
+                                 double h) {
+  Eigen::VectorXd g(xs.size());
+  for (std::size_t i = 0; i < xs.size(); ++i) {
+    g(i) = five_point(
+        [&](double step) {
+          State moved = state;
+          coordinate_of(moved, xs[i]) += step;
+          return objective.cost(moved, active);
+        },
+        h);
+  }
+  return g;
+}
+
+Eigen::MatrixXd numeric_hessian(const Objective& objective, const State& state,
+                                const ActiveSet& active, const std::vector<Coordinate>& xs,
+                                double h) {
+  Eigen::MatrixXd hessian(xs.size(), xs.size());
+  for (std::size_t j = 0; j < xs.size(); ++j) {
+    hessian.col(j) = five_point(
+        [&](double step) {
+          State moved = state;
+          coordinate_of(moved, xs[j]) += step;
+          BlockSystem system;
+          objective.linearize(moved, active, &system);
+          return Eigen::VectorXd(gradient_vector(system, xs));
+        },
+        h);
+  }
+  return hessian;
+}
+
+// Componentwise relative agreement; components far below the largest (where a relative test
+// would only measure cancellation) are held to the same absolute error as one at 1e-3 of it.
+void expect_gradient_near(const Eigen::VectorXd& value, const Eigen::VectorXd& reference,
+                          const std::vector<Coordinate>& xs, double tolerance) {
+  const double floor = 1e-3 * reference.cwiseAbs().maxCoeff();
+  ASSERT_GT(floor, 0.0);
+  for (int i = 0; i < reference.size(); ++i) {
+    const double scale = std::max(std::abs(reference(i)), floor);
+    EXPECT_LE(std::abs(value(i) - reference(i)), tolerance * scale)
+        << (xs[i].position ? "position " : "transponder ") << xs[i].index << " axis " << xs[i].axis
+        << ": " << value(i) << " vs " << reference(i);
+  }
+}
+
+// Every column against its largest entry, so that the structural zeros are tested too.
+void expect_hessian_near(const Eigen::MatrixXd& value, const Eigen::MatrixXd& reference,
+                         const std::vector<Coordinate>& xs, double tolerance) {
+  for (int j = 0; j < reference.cols(); ++j) {
+    const double scale = reference.col(j).cwiseAbs().maxCoeff();
+    ASSERT_GT(scale, 0.0);
+    for (int i = 0; i < reference.rows(); ++i) {
+      EXPECT_LE(std::abs(value(i, j) - reference(i, j)), tolerance * scale)
+          << "d2/d(" << (xs[i].position ? "B" : "T") << xs[i].index << "," << xs[i].axis << ") d("
+          << (xs[j].position ? "B" : "T") << xs[j].index << "," << xs[j].axis
+          << "): " << value(i, j) << " vs " << reference(i, j);
+    }
+  }
+}
+
+// A small problem away from its minimum: noisy ranges, a perturbed state, one position
+// inactive and two ranges not allowed (they must drop out of cost and derivatives alike).
+struct Linearisation {
+  TestProblem test;
+  State state;
+  ActiveSet active;
+};
+
+Linearisation make_linearisation(double noise_m, double perturbation, bool fix_known,
+                                 std::uint64_t seed) {
+  Linearisation l;
+  l.test = make_problem(
+      {.transponders = 6, .cycles = 30, .visible = 4, .noise_m = noise_m, .seed = seed});
+  const Problem& problem = l.test.problem;
+  l.state = perturbed(problem, l.test.truth, perturbation, /*keep_known=*/fix_known, seed + 1);
+  l.state.position_active[7] = 0;
+  std::vector<char> allowed(problem.num_obs(), 1);
+  allowed[problem.cycle_begin[3]] = 0;
+  allowed[problem.cycle_begin[12] + 1] = 0;
+  l.active = ActiveSet::from_state(problem, l.state, allowed, fix_known);
+  return l;
+}
+
+TEST(SeedObjectiveTest, GradientMatchesFiniteDifferences) {
+  Linearisation l = make_linearisation(0.05, 0.5, /*fix_known=*/false, 41);
+  const Problem& problem = l.test.problem;
+  // The known coordinates sit off their values, so the quartic penalty has a gradient.
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      if (problem.fixed[t][c]) {
+        l.state.transponder[t](c) = problem.known[t](c) + (c == 0 ? 0.3 : -0.2);
+      }
+    }
+  }
+  const SeedObjective objective(problem, 1e3);
+  const std::vector<Coordinate> xs = free_coordinates(problem, l.active);
+  ASSERT_EQ(xs.size(), 12u + 2u * 29u);  // known coordinates are free under the seed objective
+  BlockSystem system;
+  objective.linearize(l.state, l.active, &system);
+  // The cost is a quartic polynomial in every coordinate, so the five-point rule is exact and
+  // only rounding remains: h = 1e-3 m keeps it far below the tolerance.
+  expect_gradient_near(gradient_vector(system, xs),
+                       numeric_gradient(objective, l.state, l.active, xs, 1e-3), xs, 1e-6);
+}
+
+TEST(SeedObjectiveTest, PenaltyGradientIsFourGammaDeltaCubed) {
+  // The penalty alone, in closed form: the finite differences above would not notice a
+  // penalty missing from both cost and gradient.
+  Linearisation l = make_linearisation(0.0, 0.0, /*fix_known=*/false, 42);
+  const Problem& problem = l.test.problem;
+  const double gamma = 1e3;
+  const double delta = 0.3;
+  l.state.transponder[0].x() = problem.known[0].x() + delta;
+  const SeedObjective objective(problem, gamma);
+  BlockSystem system;
+  objective.linearize(l.state, l.active, &system);
+  const double range_part = [&] {
+    // The range terms' share of d/dx T_0, from the same state with the penalty switched off.
+    const SeedObjective no_penalty(problem, 0.0);
+    BlockSystem s;
+    no_penalty.linearize(l.state, l.active, &s);
+    return s.gt[0].x();
+  }();
+  EXPECT_NEAR(system.gt[0].x() - range_part, 4.0 * gamma * delta * delta * delta, 1e-9);
+  EXPECT_NEAR(
+      objective.cost(l.state, l.active) - SeedObjective(problem, 0.0).cost(l.state, l.active),
+      gamma * std::pow(delta, 4), 1e-9);
+}
+
+TEST(SeedObjectiveTest, HessianMatchesFiniteDifferencesOfGradient) {
+  Linearisation l = make_linearisation(0.05, 0.5, /*fix_known=*/false, 43);
+  const Problem& problem = l.test.problem;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      if (problem.fixed[t][c]) {
+        l.state.transponder[t](c) = problem.known[t](c) - 0.25;
+      }
+    }
+  }
+  const SeedObjective objective(problem, 1e3);
+  const std::vector<Coordinate> xs = free_coordinates(problem, l.active);
+  BlockSystem system;
+  objective.linearize(l.state, l.active, &system);
+  // The gradient is cubic in every coordinate: five-point differences are exact again.
+  expect_hessian_near(hessian_matrix(problem, l.active, system, xs),
+                      numeric_hessian(objective, l.state, l.active, xs, 1e-3), xs, 1e-6);
+}
+
+// The range objective's residuals straddle the loss scale (0.1 m): noise 0.05 m and a 0.15 m
+// perturbation put some well inside the quadratic zone and some well beyond it.
+TEST(RangeObjectiveTest, GradientMatchesFiniteDifferencesForEveryLoss) {
+  const Linearisation l = make_linearisation(0.05, 0.15, /*fix_known=*/true, 44);
+  const Problem& problem = l.test.problem;
+  int inside = 0;
+  int beyond = 0;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      if (l.active.obs_used[o] != 0) {
+        const double e =
+            std::abs(predicted_range(problem, l.state, problem.obs[o], k) - problem.obs[o].range_m);
+        inside += e < 0.05 ? 1 : 0;
+        beyond += e > 0.2 ? 1 : 0;
+      }
+    }
+  }
+  ASSERT_GE(inside, 10);
+  ASSERT_GE(beyond, 10);
+  const std::vector<Coordinate> xs = free_coordinates(problem, l.active);
+  ASSERT_EQ(xs.size(), 8u + 2u * 29u);  // known coordinates held
+  for (Loss loss : {Loss::kCauchy, Loss::kHuber, Loss::kNone}) {
+    SCOPED_TRACE(to_string(loss));
+    const RangeObjective objective(problem, RobustLoss{loss, 0.1});
+    BlockSystem system;
+    objective.linearize(l.state, l.active, &system);
+    // h = 1e-4 m: O(h^4) truncation against a loss that bends on a 0.1 m scale, and rounding
+    // of eps * cost / h, both near 1e-12.
+    expect_gradient_near(gradient_vector(system, xs),
+                         numeric_gradient(objective, l.state, l.active, xs, 1e-4), xs, 1e-6);
+  }
+}
+
+TEST(RangeObjectiveTest, GaussNewtonIsTheExactHessianAtZeroResidual) {
+  // With every residual zero the neglected second-order terms vanish and the IRLS weights are
+  // one, so the blocks must be the exact Hessian of the cost, whatever the loss.
+  const Linearisation l = make_linearisation(0.0, 0.0, /*fix_known=*/true, 45);
+  const Problem& problem = l.test.problem;
+  const std::vector<Coordinate> xs = free_coordinates(problem, l.active);
+  for (Loss loss : {Loss::kCauchy, Loss::kNone}) {
+    SCOPED_TRACE(to_string(loss));
+    const RangeObjective objective(problem, RobustLoss{loss, 0.1});
+    BlockSystem system;
+    objective.linearize(l.state, l.active, &system);
+    ASSERT_LT(gradient_vector(system, xs).cwiseAbs().maxCoeff(), 1e-12);
+    expect_hessian_near(hessian_matrix(problem, l.active, system, xs),
+                        numeric_hessian(objective, l.state, l.active, xs, 1e-4), xs, 1e-6);
+  }
+}
+
+TEST(RangeObjectiveTest, LossWeightIsTheDerivativeOfRho) {
+  for (Loss loss : {Loss::kCauchy, Loss::kHuber, Loss::kNone}) {
+    SCOPED_TRACE(to_string(loss));
+    const RobustLoss rho{loss, 0.1};
+    EXPECT_EQ(rho.rho(0.0), 0.0);
+    EXPECT_EQ(rho.weight(0.0), 1.0);
+    for (double s : {1e-4, 0.003, 0.02, 0.5, 30.0}) {
+      const double h = 1e-6 * s;
+      const double derivative = (rho.rho(s + h) - rho.rho(s - h)) / (2.0 * h);
+      EXPECT_NEAR(rho.weight(s), derivative, 1e-6 * rho.weight(s)) << "s = " << s;
+    }
+  }
+  // Huber joins its two pieces continuously at s = scale^2.
+  const RobustLoss huber{Loss::kHuber, 0.1};
+  EXPECT_NEAR(huber.rho(0.01 * (1.0 - 1e-12)), huber.rho(0.01 * (1.0 + 1e-12)), 1e-12);
+  // Cauchy: c^2 log(1 + s / c^2).
+  EXPECT_NEAR(RobustLoss({Loss::kCauchy, 0.1}).rho(0.01), 0.01 * std::log(2.0), 1e-15);
+}
+
+double max_error(const Problem& problem, const State& state, const State& truth) {
+  double error = 0.0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    error = std::max(error, (state.transponder[t] - truth.transponder[t]).norm());
+  }
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (state.position_active[k] != 0) {
+      error = std::max(error, (state.position[k] - truth.position[k]).norm());
+    }
+  }
+  return error;
+}
+
+TEST(RangeObjectiveTest, LevenbergMarquardtConvergesToTruthOnNoiseFreeProblem) {
+  const TestProblem test =
+      make_problem({.transponders = 6, .cycles = 40, .visible = 4, .seed = 51});
+  const Problem& problem = test.problem;
+  State state = perturbed(problem, test.truth, 0.5, /*keep_known=*/true, 52);
+  ASSERT_GT(max_error(problem, state, test.truth), 0.5);
+  const ActiveSet active = ActiveSet::from_state(problem, state, {}, /*fix_known=*/true);
+  const RangeObjective objective(problem, RobustLoss{Loss::kCauchy, 0.1});
+  SchurSolver solver(problem, active, LinearSolverType::kDense, 600, 1);
+  const LmResult result =
+      levenberg_marquardt(problem, active, objective, solver, LmOptions{}, &state);
+  EXPECT_EQ(result.termination, TerminationType::kConvergence) << result.message;
+  EXPECT_LT(result.final_cost, 1e-12 * result.initial_cost);
+  EXPECT_LT(max_error(problem, state, test.truth), 1e-6);
+  // The known coordinates were held exactly.
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      if (problem.fixed[t][c]) {
+        EXPECT_EQ(state.transponder[t](c), problem.known[t](c));
+      }
+    }
+  }
+}
+
+TEST(SeedObjectiveTest, LevenbergMarquardtConvergesToTruthOnNoiseFreeProblem) {
+  // Under the seed objective the known coordinates are free and only the quartic penalty ties
+  // the frame (two translations and a rotation, along which every range term is constant) to
+  // them. Its curvature 12 gamma delta^2 vanishes at its minimum, so the Hessian is singular
+  // there in those three directions and Newton's step on gamma delta^4 only takes delta to
+  // 2/3 delta: convergence in the frame directions is linear, not quadratic. Hence the looser
+  // 1e-3 m, and the gradient test relative to the start.
+  const TestProblem test =
+      make_problem({.transponders = 6, .cycles = 40, .visible = 4, .seed = 53});
+  const Problem& problem = test.problem;
+  State state = perturbed(problem, test.truth, 0.3, /*keep_known=*/false, 54);
+  const ActiveSet active = ActiveSet::from_state(problem, state, {}, /*fix_known=*/false);
+  const SeedObjective objective(problem, 1e3);
+  BlockSystem system;
+  objective.linearize(state, active, &system);
+  const double initial_gradient = max_abs_gradient(system, active);
+  ASSERT_GT(initial_gradient, 1.0);
+  SchurSolver solver(problem, active, LinearSolverType::kDense, 600, 1);
+  const LmResult result =
+      levenberg_marquardt(problem, active, objective, solver, LmOptions{}, &state);
+  EXPECT_EQ(result.termination, TerminationType::kConvergence) << result.message;
+  EXPECT_LT(max_error(problem, state, test.truth), 1e-3);
+  objective.linearize(state, active, &system);
+  EXPECT_LT(max_abs_gradient(system, active), 1e-6 * initial_gradient);
+}
+
+// ---------------------------------------------------------------------------------------------
+// error_radius
+
+constexpr double kChi2Radius95 = 2.4477468306808161;  // sqrt(-2 ln 0.05)
+constexpr double kNormal975 = 1.9599639845400540;     // the two-sided 95 % point of N(0, 1)
+
+Mat2 rotated(const Mat2& covariance, double angle) {
+  Mat2 r;
+  r << std::cos(angle), -std::sin(angle), std::sin(angle), std::cos(angle);
+  return r * covariance * r.transpose();
+}
+
+// P(|e| <= r) for e ~ N(0, diag(l1, l2)), l1 > 0, computed independently of uncertainty.cc: the
+// integral over x of phi(x) P(|y| <= sqrt((r^2 - l1 x^2) / l2)), with x = r / sqrt(l1) sin(theta)
+// so that the integrand is smooth, by Simpson's rule.
+double coverage_reference(double l1, double l2, double r) {
+  constexpr int kIntervals = 4000;
+  const double a = r / std::sqrt(l1);
+  auto integrand = [&](double theta) {
+    const double x = a * std::sin(theta);
+    const double phi = std::exp(-0.5 * x * x) / std::sqrt(2.0 * kPi);
+    return phi * std::erf(r * std::cos(theta) / std::sqrt(2.0 * l2)) * a * std::cos(theta);
+  };
+  const double h = kPi / kIntervals;
+  double sum = integrand(-0.5 * kPi) + integrand(0.5 * kPi);
+  for (int i = 1; i < kIntervals; ++i) {
+    sum += (i % 2 == 1 ? 4.0 : 2.0) * integrand(-0.5 * kPi + i * h);
+  }
+  return sum * h / 3.0;
+}
+
+TEST(ErrorRadiusTest, IsotropicIsTheRayleighQuantile) {
+  for (double sigma : {0.01, 0.7, 30.0}) {
+    const Mat2 covariance = sigma * sigma * Mat2::Identity();
+    EXPECT_NEAR(error_radius(covariance, 0.95), kChi2Radius95 * sigma, 1e-6 * kChi2Radius95 * sigma)
+        << "sigma " << sigma;
+    for (double p : {0.3, 0.5, 0.99}) {
+      const double expected = sigma * std::sqrt(-2.0 * std::log(1.0 - p));
+      EXPECT_NEAR(error_radius(covariance, p), expected, 1e-6 * expected) << "p " << p;
+    }
+  }
+}
+
+TEST(ErrorRadiusTest, DegenerateIsTheOneDimensionalQuantile) {
+  EXPECT_NEAR(error_radius(Mat2(Eigen::Vector2d(1.0, 0.0).asDiagonal()), 0.95), kNormal975,
+              1e-4 * kNormal975);
+  EXPECT_NEAR(error_radius(Mat2(Eigen::Vector2d(0.0, 4.0).asDiagonal()), 0.95), 2.0 * kNormal975,
+              1e-4 * 2.0 * kNormal975);
+  EXPECT_EQ(error_radius(Mat2::Zero(), 0.95), 0.0);
+}
+
+TEST(ErrorRadiusTest, AnisotropicMatchesIndependentCoverage) {
+  for (const auto& [l1, l2] : {std::array<double, 2>{4.0, 1.0}, std::array<double, 2>{1.0, 0.01},
+                               std::array<double, 2>{0.3, 0.2}}) {
+    const double r = error_radius(Mat2(Eigen::Vector2d(l1, l2).asDiagonal()), 0.95);
+    EXPECT_NEAR(coverage_reference(l1, l2, r), 0.95, 1e-6) << l1 << ", " << l2;
+    // Between the radii of the two one-dimensional extremes.
+    EXPECT_GT(r, kNormal975 * std::sqrt(std::max(l1, l2)));
+    EXPECT_LT(r, kChi2Radius95 * std::sqrt(std::max(l1, l2)));
+  }
+}
+
+TEST(ErrorRadiusTest, RotationInvariant) {
+  const Mat2 covariance = Mat2(Eigen::Vector2d(0.09, 0.01).asDiagonal());
+  const double expected = error_radius(covariance, 0.95);
+  for (double angle : {0.3, 1.0, 0.5 * kPi, 2.5, -0.7}) {
+    const Mat2 c = rotated(covariance, angle);
+    EXPECT_NEAR(error_radius(c, 0.95), expected, 1e-9 * expected) << "angle " << angle;
+  }
+}
+
+TEST(ErrorRadiusTest, MonotoneInProbability) {
+  const Mat2 covariance = rotated(Mat2(Eigen::Vector2d(0.04, 0.0025).asDiagonal()), 0.4);
+  double previous = 0.0;
+  for (double p = 0.05; p < 0.999; p += 0.05) {
+    const double r = error_radius(covariance, p);
+    EXPECT_GT(r, previous) << "p " << p;
+    previous = r;
+  }
+}
+
+TEST(ErrorRadiusTest, ScalesWithSigma) {
+  const Mat2 covariance = rotated(Mat2(Eigen::Vector2d(0.04, 0.0025).asDiagonal()), 1.1);
+  const double r = error_radius(covariance, 0.95);
+  EXPECT_NEAR(error_radius(9.0 * covariance, 0.95), 3.0 * r, 1e-8 * r);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Multilateration
+
+std::vector<Anchor> anchors_for(const Vec2& point, const std::vector<Vec2>& points,
+                                const std::vector<double>& dz) {
+  std::vector<Anchor> anchors;
+  for (std::size_t j = 0; j < points.size(); ++j) {
+    const double h = dz[j % dz.size()];
+    anchors.push_back({points[j], std::sqrt((point - points[j]).squaredNorm() + h * h), h});
+  }
+  return anchors;
+}
+
+TEST(MultilaterationTest, LinearFixIsExactForNoiseFreeAnchors) {
+  const Vec2 truth(12.3, -4.5);
+  const std::vector<Anchor> anchors = anchors_for(
+      truth, {{0, 0}, {30, 2}, {25, -20}, {-5, -15}, {10, 10}}, {1.5, -2.0, 0.7, 1.1, 2.4});
+  const LinearFix fix = linear_multilateration(anchors);
+  ASSERT_EQ(fix.count, 1);
+  EXPECT_LT((fix.candidates[0] - truth).norm(), 1e-9);
+}
+
+TEST(MultilaterationTest, CollinearAnchorsGiveMirrorCandidates) {
+  // Anchors on y = 2 + 0.5 x: the ranges cannot tell the two sides of the line apart.
+  const Vec2 truth(8.0, 14.0);
+  std::vector<Vec2> points;
+  for (double x : {-10.0, 0.0, 7.0, 20.0, 35.0}) {
+    points.push_back({x, 2.0 + 0.5 * x});
+  }
+  const std::vector<Anchor> anchors = anchors_for(truth, points, {1.5, 1.5, 1.6, 1.4});
+  const Line line = principal_line(anchors);
+  EXPECT_LT(line.across_spread, 1e-9);
+  const Vec2 image = mirror(line, truth);
+  ASSERT_GT((image - truth).norm(), 1.0);
+  EXPECT_LT(std::abs((image - truth).dot(line.direction)), 1e-9);  // across the line
+  const LinearFix fix = linear_multilateration(anchors);
+  ASSERT_EQ(fix.count, 2);
+  const bool first_is_truth =
+      (fix.candidates[0] - truth).norm() < (fix.candidates[1] - truth).norm();
+  const Vec2& found = fix.candidates[first_is_truth ? 0 : 1];
+  const Vec2& other = fix.candidates[first_is_truth ? 1 : 0];
+  EXPECT_LT((found - truth).norm(), 1e-8);
+  EXPECT_LT((other - image).norm(), 1e-8);
+}
+
+TEST(MultilaterationTest, FitPointConvergesFromNearbyStart) {
+  const Vec2 truth(12.3, -4.5);
+  const std::vector<Anchor> anchors = anchors_for(
+      truth, {{0, 0}, {30, 2}, {25, -20}, {-5, -15}, {10, 10}}, {1.5, -2.0, 0.7, 1.1, 2.4});
+  const PointFit fit = fit_point(anchors, truth + Vec2(0.8, -0.6), RobustLoss{Loss::kCauchy, 0.1});
+  EXPECT_TRUE(fit.converged);
+  EXPECT_LT((fit.point - truth).norm(), 1e-8);
+  EXPECT_LT(fit.cost, 1e-16);
+  EXPECT_LT(fit.median_abs_residual, 1e-8);
+  // The information of five well-spread lines of sight: positive definite.
+  EXPECT_GT(Eigen::SelfAdjointEigenSolver<Mat2>(fit.information).eigenvalues().minCoeff(), 0.5);
+}
+
+TEST(MultilaterationTest, LocatePointRejectsGrossOutlier) {
+  const Vec2 truth(3.0, 7.0);
+  std::vector<Vec2> points;
+  for (int j = 0; j < 8; ++j) {
+    const double angle = 2.0 * kPi * j / 8.0 + 0.2 * j * j;
+    points.push_back(truth + (15.0 + 3.0 * j) * Vec2(std::cos(angle), std::sin(angle)));
+  }
+  std::vector<Anchor> anchors = anchors_for(truth, points, {1.2, -0.8, 2.0});
+  anchors[5].range_m += 30.0;
+  const LocatedPoint located = locate_point(anchors, RobustLoss{Loss::kCauchy, 0.1});
+  ASSERT_TRUE(located.ok);
+  EXPECT_LT((located.best.point - truth).norm(), 1e-6);
+  // The outlier is left with its whole error.
+  const Vec2 d = located.best.point - anchors[5].point;
+  EXPECT_NEAR(std::sqrt(d.squaredNorm() + anchors[5].dz * anchors[5].dz) - anchors[5].range_m,
+              -30.0, 1e-3);
+}
+
+}  // namespace
+}  // namespace lprcal::internal
