@@ -14,6 +14,8 @@
 #include <map>
 #include <string>
 #include <system_error>
+#include <utility>
+#include <vector>
 
 #include "lprcal/error.h"
 #include "lprcal/io.h"
@@ -85,10 +87,12 @@ int run_solve(const SolveArguments& args) {
                  survey.summary.message.c_str());
     return kExitNoConvergence;
   }
+  std::vector<std::pair<std::string, std::string>> outputs{
+      {args.out, lprcal::format_table_csv(survey)}};
   if (!args.trajectory.empty()) {
-    lprcal::write_file_atomic(args.trajectory, lprcal::format_trajectory_csv(survey));
+    outputs.push_back({args.trajectory, lprcal::format_trajectory_csv(survey)});
   }
-  lprcal::write_file_atomic(args.out, lprcal::format_table_csv(survey));
+  lprcal::write_files_atomic(outputs);
   return kExitOk;
 }
 
@@ -112,11 +116,12 @@ int run_simulate(const SimulateArguments& args) {
     throw std::system_error(error, "cannot create " + args.out);
   }
   const std::filesystem::path dir(args.out);
-  lprcal::write_file_atomic((dir / "drive.csv").string(), lprcal::format_drive_csv(simulation.drive));
-  lprcal::write_file_atomic((dir / "site.toml").string(), lprcal::format_site_toml(simulation.site));
-  lprcal::write_file_atomic((dir / "truth.csv").string(), lprcal::format_truth_csv(simulation.truth));
-  lprcal::write_file_atomic((dir / "truth_trajectory.csv").string(),
-                            lprcal::format_truth_trajectory_csv(simulation.truth_trajectory));
+  lprcal::write_files_atomic(
+      {{(dir / "drive.csv").string(), lprcal::format_drive_csv(simulation.drive)},
+       {(dir / "site.toml").string(), lprcal::format_site_toml(simulation.site)},
+       {(dir / "truth.csv").string(), lprcal::format_truth_csv(simulation.truth)},
+       {(dir / "truth_trajectory.csv").string(),
+        lprcal::format_truth_trajectory_csv(simulation.truth_trajectory)}});
   std::printf("simulated %s (seed %llu): %zu transponders, %zu cycles, %zu ranges -> %s\n",
               args.kind.c_str(), static_cast<unsigned long long>(args.seed),
               simulation.truth.size(), simulation.truth_trajectory.size(),

@@ -11,6 +11,7 @@
 #include <map>
 #include <random>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include "block_system.h"
@@ -210,7 +211,9 @@ Eigen::MatrixXd hessian_matrix(const Problem& problem, const ActiveSet& active,
 // objective's cost in any one coordinate), O(h^4) otherwise.
 template <typename Function>
 auto five_point(const Function& f, double h) {
-  return (8.0 * (f(h) - f(-h)) - (f(2.0 * h) - f(-2.0 * h))) / (12.0 * h);
+  // Evaluated into the function's own type: an Eigen expression would outlive its operands.
+  using Value = std::decay_t<decltype(f(h))>;
+  return Value((8.0 * (f(h) - f(-h)) - (f(2.0 * h) - f(-2.0 * h))) / (12.0 * h));
 }
 
 Eigen::VectorXd numeric_gradient(const Objective& objective, const State& state,
@@ -649,14 +652,36 @@ TEST(MultilaterationTest, LocatePointRejectsGrossOutlier) {
     points.push_back(truth + (15.0 + 3.0 * j) * Vec2(std::cos(angle), std::sin(angle)));
   }
   std::vector<Anchor> anchors = anchors_for(truth, points, {1.2, -0.8, 2.0});
-  anchors[5].range_m += 30.0;
-  const LocatedPoint located = locate_point(anchors, RobustLoss{Loss::kCauchy, 0.1});
+  constexpr int kOutlier = 5;
+  constexpr double kGross = 30.0;
+  anchors[kOutlier].range_m += kGross;
+  const RobustLoss loss{Loss::kCauchy, 0.1};
+  const LocatedPoint located = locate_point(anchors, loss);
   ASSERT_TRUE(located.ok);
-  EXPECT_LT((located.best.point - truth).norm(), 1e-6);
-  // The outlier is left with its whole error.
-  const Vec2 d = located.best.point - anchors[5].point;
-  EXPECT_NEAR(std::sqrt(d.squaredNorm() + anchors[5].dz * anchors[5].dz) - anchors[5].range_m,
-              -30.0, 1e-3);
+  // The outlier keeps its whole error: it was not fitted.
+  const Vec2 d = located.best.point - anchors[kOutlier].point;
+  EXPECT_NEAR(std::sqrt(d.squaredNorm() + anchors[kOutlier].dz * anchors[kOutlier].dz) -
+                  anchors[kOutlier].range_m,
+              -kGross, 1e-3);
+  // locate_point picks its start from the agreeing anchors but fits all eight with the robust
+  // loss, and the Cauchy influence of a 30 m residual, e / (1 + e^2 / c^2) ~ c^2 / e = 3.3e-4,
+  // is small but not zero. So the result is the robust minimum next to the truth (found from
+  // the truth itself), and its distance from the truth is bounded by that influence over the
+  // smallest curvature of the seven good lines of sight, about 1e-4 m here: not 1e-6 m.
+  const PointFit from_truth = fit_point(anchors, truth, loss);
+  ASSERT_TRUE(from_truth.converged);
+  EXPECT_LT((located.best.point - from_truth.point).norm(), 1e-8);
+  const double influence = kGross / (1.0 + kGross * kGross / (loss.scale * loss.scale));
+  const double weakest =
+      Eigen::SelfAdjointEigenSolver<Mat2>(located.best.information).eigenvalues().minCoeff();
+  ASSERT_GT(weakest, 1.0);
+  EXPECT_LT((located.best.point - truth).norm(), 1.01 * influence / weakest);
+  // Without the outlier the same call is exact.
+  std::vector<Anchor> clean = anchors;
+  clean[kOutlier].range_m -= kGross;
+  const LocatedPoint exact = locate_point(clean, loss);
+  ASSERT_TRUE(exact.ok);
+  EXPECT_LT((exact.best.point - truth).norm(), 1e-6);
 }
 
 }  // namespace

@@ -12,6 +12,8 @@
 #include <cerrno>
 #include <filesystem>
 #include <string>
+#include <utility>
+#include <vector>
 #include <system_error>
 
 #include "lprcal/error.h"
@@ -119,25 +121,51 @@ void sync_directory(const std::string& directory, const std::string& path) {
 }  // namespace
 
 void write_file_atomic(const std::string& path, const std::string& content) {
-  std::string tmp;
-  FileDescriptor fd(create_temporary(path, &tmp));
-  if (fd.get() < 0) {
-    const int error = errno;
-    throw std::system_error(error, std::generic_category(),
-                            "cannot write '" + path + "' (creating the temporary file)");
-  }
-  try {
-    write_content(fd, content);
-    if (::rename(tmp.c_str(), path.c_str()) != 0) {
-      throw StepFailure{errno, "renaming the temporary file over it"};
+  write_files_atomic({{path, content}});
+}
+
+void write_files_atomic(const std::vector<std::pair<std::string, std::string>>& files) {
+  // Every tmp file is written and synced before the first rename, so a full
+  // disk or a missing directory leaves all destinations as they were.
+  std::vector<std::string> tmps;
+  auto discard = [&tmps]() {
+    for (const std::string& tmp : tmps) {
+      ::unlink(tmp.c_str());
     }
-  } catch (const StepFailure& failure) {
-    ::unlink(tmp.c_str());
-    // Name the destination: the user never asked for the tmp file.
-    throw std::system_error(failure.error, std::generic_category(),
-                            "cannot write '" + path + "' (" + failure.step + ")");
+  };
+  for (const auto& [path, content] : files) {
+    std::string tmp;
+    FileDescriptor fd(create_temporary(path, &tmp));
+    if (fd.get() < 0) {
+      const int error = errno;
+      discard();
+      throw std::system_error(error, std::generic_category(),
+                              "cannot write '" + path + "' (creating the temporary file)");
+    }
+    tmps.push_back(tmp);
+    try {
+      write_content(fd, content);
+    } catch (const StepFailure& failure) {
+      discard();
+      // Name the destination: the user never asked for the tmp file.
+      throw std::system_error(failure.error, std::generic_category(),
+                              "cannot write '" + path + "' (" + failure.step + ")");
+    }
   }
-  sync_directory(directory_of(path), path);
+  for (std::size_t i = 0; i < files.size(); ++i) {
+    if (::rename(tmps[i].c_str(), files[i].first.c_str()) != 0) {
+      const int error = errno;
+      for (std::size_t j = i; j < tmps.size(); ++j) {
+        ::unlink(tmps[j].c_str());
+      }
+      throw std::system_error(error, std::generic_category(),
+                              "cannot write '" + files[i].first +
+                                  "' (renaming the temporary file over it)");
+    }
+  }
+  for (const auto& file : files) {
+    sync_directory(directory_of(file.first), file.first);
+  }
 }
 
 std::string read_file(const std::string& path) {

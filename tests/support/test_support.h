@@ -1,1 +1,33 @@
 #pragma once
+// Test helpers that need the truth: the Cramer-Rao bound of a simulated drive
+// and the errors of a survey against the simulated truth.
+
+#include <vector>
+
+#include "lprcal/simulate.h"
+#include "lprcal/survey.h"
+
+namespace lprcal::testing {
+
+struct CramerRaoBound {
+  // sqrt(mean over the transponders with a free coordinate of trace(C_i)):
+  // the smallest RMS position error any unbiased estimator can expect.
+  double rms_m = 0.0;
+  std::vector<double> per_transponder_m;  // sqrt(trace(C_i)), by transponder id order
+};
+
+// From the true geometry and the site's sigma, with the known coordinates
+// held and the positions marginalised. Only ranges the noise model explains
+// count (true error within 5 sigma): multipath and gross errors carry no
+// information any estimator could use.
+CramerRaoBound cramer_rao_bound(const Simulation& simulation);
+
+struct SurveyErrors {
+  double rms_m = 0.0;  // over transponders not fully known
+  double max_m = 0.0;
+  int compared = 0;
+  int missing = 0;  // transponders without a position in the table
+};
+SurveyErrors survey_errors(const Survey& survey, const Simulation& simulation);
+
+}  // namespace lprcal::testing

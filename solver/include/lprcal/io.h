@@ -4,6 +4,7 @@
 // destination is left as it was and std::system_error names the path.
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "lprcal/drive.h"
@@ -36,6 +37,10 @@ std::string format_truth_trajectory_csv(const std::vector<TruePosition>& traject
 
 // Writes `content` to `path` atomically (tmp in the same directory, fsync, rename, fsync dir).
 void write_file_atomic(const std::string& path, const std::string& content);
+// Several outputs of one run, all or none: every tmp file is written and
+// synced before the first rename. (Only a failing rename itself, after the
+// others succeeded, can leave a mix; that needs a failing file system.)
+void write_files_atomic(const std::vector<std::pair<std::string, std::string>>& files);
 std::string read_file(const std::string& path);  // throws InputError(path, 0, "", strerror)
 
 }  // namespace lprcal

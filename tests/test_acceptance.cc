@@ -1,0 +1,93 @@
+// The solver issue's acceptance: simulated sites, five seeds each, solved from
+// no start values, against the truth and the drive's Cramer-Rao bound.
+
+#include <gtest/gtest.h>
+
+#include <string>
+#include <tuple>
+
+#include "lprcal/simulate.h"
+#include "lprcal/solve.h"
+#include "support/test_support.h"
+
+namespace lprcal {
+namespace {
+
+using Case = std::tuple<SiteKind, int>;
+
+class AcceptanceTest : public ::testing::TestWithParam<Case> {};
+
+TEST_P(AcceptanceTest, EveryTransponderOkWithinTheBoundAndThreeCentimetres) {
+  SimulationOptions options;
+  options.kind = std::get<0>(GetParam());
+  options.seed = static_cast<std::uint64_t>(std::get<1>(GetParam()));
+  // The defaults are the issue's conditions: sigma 3 cm, multipath bursts in
+  // 5 % of the ranges, rare gross outliers and unit-flagged ranges.
+  ASSERT_DOUBLE_EQ(options.range_sigma_m, 0.03);
+  ASSERT_DOUBLE_EQ(options.multipath_fraction, 0.05);
+  const Simulation simulation = simulate(options);
+
+  const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
+  ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence)
+      << survey.summary.one_line();
+  for (const TransponderResult& row : survey.transponders) {
+    EXPECT_TRUE(row.status == TransponderStatus::kOk || row.status == TransponderStatus::kKnown)
+        << "transponder " << row.id << " is " << to_string(row.status);
+  }
+  const testing::SurveyErrors errors = testing::survey_errors(survey, simulation);
+  const testing::CramerRaoBound bound = testing::cramer_rao_bound(simulation);
+  EXPECT_EQ(errors.missing, 0);
+  EXPECT_LE(errors.rms_m, 1.5 * bound.rms_m)
+      << "rms " << errors.rms_m << " m, Cramer-Rao bound " << bound.rms_m << " m";
+  EXPECT_LE(errors.max_m, 0.03);
+  // A transponder in its mirror image is metres off, far beyond the bound.
+  EXPECT_LT(errors.max_m, 1.0);
+  RecordProperty("rms_over_bound", std::to_string(errors.rms_m / bound.rms_m));
+}
+
+std::string case_name(const ::testing::TestParamInfo<Case>& info) {
+  return std::string(to_string(std::get<0>(info.param))) + "_seed" +
+         std::to_string(std::get<1>(info.param));
+}
+
+INSTANTIATE_TEST_SUITE_P(Hall, AcceptanceTest,
+                         ::testing::Combine(::testing::Values(SiteKind::kHall),
+                                            ::testing::Range(1, 6)),
+                         case_name);
+INSTANTIATE_TEST_SUITE_P(Seed, AcceptanceTest,
+                         ::testing::Combine(::testing::Values(SiteKind::kSeed),
+                                            ::testing::Range(1, 6)),
+                         case_name);
+
+// The loop site's start values do not yet succeed on every seed (issue 2 stays
+// open for it). What must hold on every seed is honesty: either the survey is
+// right, or the solve says it did not converge. Never a wrong table marked ok.
+class LoopHonestyTest : public ::testing::TestWithParam<int> {};
+
+TEST_P(LoopHonestyTest, RightOrRefusedNeverWrongAndOk) {
+  SimulationOptions options;
+  options.kind = SiteKind::kLoop;
+  options.seed = static_cast<std::uint64_t>(GetParam());
+  const Simulation simulation = simulate(options);
+  Survey survey;
+  try {
+    survey = solve(simulation.drive, simulation.site, SolveOptions{});
+  } catch (const std::exception& e) {
+    FAIL() << "solve threw on good input: " << e.what();
+  }
+  if (survey.summary.termination != TerminationType::kConvergence) {
+    EXPECT_FALSE(survey.summary.message.empty());
+    return;
+  }
+  const testing::SurveyErrors errors = testing::survey_errors(survey, simulation);
+  for (const TransponderResult& row : survey.transponders) {
+    if (row.status == TransponderStatus::kOk) {
+      EXPECT_LT(errors.max_m, 0.15) << "a converged loop survey is off by " << errors.max_m;
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Loop, LoopHonestyTest, ::testing::Range(1, 9));
+
+}  // namespace
+}  // namespace lprcal
