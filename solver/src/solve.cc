@@ -247,8 +247,10 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
   summary.start_seconds = seconds_since(started);
 
   const double frame_limit = 3.0 * site.tolerance_m;
+  // Ambiguous when the other handedness fits the known values about as well as
+  // the chosen one, relative to how well the start values fit at all.
   if (start.ok && start.alignment.rms_m <= frame_limit &&
-      start.alignment.other_mirror_rms_m <= frame_limit + 3.0 * start.alignment.rms_m) {
+      start.alignment.other_mirror_rms_m <= 3.0 * start.alignment.rms_m + 0.05) {
     char detail[160];
     std::snprintf(detail, sizeof detail,
                   "the known coordinates fit the survey and its mirror image alike (rms %.3f m "

@@ -521,6 +521,7 @@ class Grower {
     gauge_ = fix_gauge(located, &state_);
     side_uncertain_.assign(problem_.num_transponders(), 0);
     position_firm_.assign(problem_.num_cycles(), 0);
+    soft_run_.assign(problem_.num_cycles(), 0);
     for (int k = 0; k < problem_.num_cycles(); ++k) {
       try_locate_position(k, -1);
     }
@@ -785,8 +786,15 @@ class Grower {
     // always fits: the position carries the track on, but it is soft, neither
     // placing transponders nor voting, lest a drifting track spread its error.
     const bool firm = anchors.size() >= 2;
+    // A soft track is followed only a short way from the last firm position:
+    // long enough to round a corner, too short to wander off into a ghost.
+    const int soft_run = firm ? 0 : soft_run_[j] + 1;
+    if (soft_run > kMaxSoftRun) {
+      return false;
+    }
+    soft_run_[k] = soft_run;
     position_firm_[k] = firm ? 1 : 0;
-    for (std::size_t u = 0; firm && u < undecided.size(); ++u) {
+    for (std::size_t u = 0; u < undecided.size(); ++u) {
       double other = std::numeric_limits<double>::infinity();
       for (int combination = 0; combination < combinations; ++combination) {
         if ((((combination ^ best) >> u) & 1) != 0 && fits[combination].point.allFinite()) {
@@ -1065,6 +1073,8 @@ class Grower {
   std::array<int, 2> gauge_{0, 1};
   std::vector<char> side_uncertain_;
   std::vector<char> position_firm_;  // located from two settled transponders or more
+  std::vector<int> soft_run_;        // soft positions in a row up to this one
+  static constexpr int kMaxSoftRun = 40;
   std::vector<Line> side_line_;  // the line each undecided transponder was seen from
   std::vector<double> votes_mirrored_;  // evidence from positions off that line
   std::vector<double> votes_as_located_;
