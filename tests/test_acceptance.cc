@@ -54,14 +54,19 @@ INSTANTIATE_TEST_SUITE_P(Hall, AcceptanceTest,
                          ::testing::Combine(::testing::Values(SiteKind::kHall),
                                             ::testing::Range(1, 6)),
                          case_name);
+INSTANTIATE_TEST_SUITE_P(Loop, AcceptanceTest,
+                         ::testing::Combine(::testing::Values(SiteKind::kLoop),
+                                            ::testing::Range(1, 6)),
+                         case_name);
 INSTANTIATE_TEST_SUITE_P(Seed, AcceptanceTest,
                          ::testing::Combine(::testing::Values(SiteKind::kSeed),
                                             ::testing::Range(1, 6)),
                          case_name);
 
-// The loop site's start values do not yet succeed on every seed (issue 2 stays
-// open for it). What must hold on every seed is honesty: either the survey is
-// right, or the solve says it did not converge. Never a wrong table marked ok.
+// Beyond the five acceptance seeds, what must hold on every seed is honesty:
+// either the survey is right, or the solve says it did not converge. Never a
+// wrong table marked ok. (The loop's straight roads make its start values the
+// hardest; the first attempt fails on about a third of the seeds.)
 class LoopHonestyTest : public ::testing::TestWithParam<int> {};
 
 TEST_P(LoopHonestyTest, RightOrRefusedNeverWrongAndOk) {
@@ -87,7 +92,7 @@ TEST_P(LoopHonestyTest, RightOrRefusedNeverWrongAndOk) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Loop, LoopHonestyTest, ::testing::Range(1, 9));
+INSTANTIATE_TEST_SUITE_P(Loop, LoopHonestyTest, ::testing::Range(6, 11));
 
 }  // namespace
 }  // namespace lprcal

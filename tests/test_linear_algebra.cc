@@ -56,6 +56,9 @@ struct ProblemSpec {
   int visible = 4;  // transponders ranged per cycle
   double noise_m = 0.0;
   std::uint64_t seed = 1;
+  // Every n-th cycle ranges its first transponder twice (n = 0: never), as a unit that repeats
+  // a reply does: two observations of one pair in one cycle.
+  int duplicate_every = 0;
 };
 
 struct TestProblem {
@@ -107,6 +110,10 @@ TestProblem make_problem(const ProblemSpec& spec) {
       range.cycle = cycle;
       range.time_s = 0.5 * k;
       drive.ranges.push_back(range);
+      if (j == 0 && spec.duplicate_every > 0 && k % spec.duplicate_every == 0) {
+        range.range_m += 0.01 + spec.noise_m * rng.normal();
+        drive.ranges.push_back(range);
+      }
     }
   }
   TestProblem out;
@@ -312,7 +319,8 @@ void expect_zero_where_not_estimated(const Problem& problem, const ActiveSet& ac
 }
 
 // Seven transponders of which the last takes no part, two positions inactive, three single
-// ranges not allowed: every way an unknown or an observation can drop out of a solve.
+// ranges not allowed: every way an unknown or an observation can drop out of a solve. Some
+// cycles range one transponder twice, which puts two observations into one diagonal block.
 struct PartialSystem {
   TestProblem test;
   State state;
@@ -321,7 +329,8 @@ struct PartialSystem {
 
 PartialSystem make_partial(double perturbation, bool keep_known, std::uint64_t seed) {
   PartialSystem s;
-  s.test = make_problem({.transponders = 7, .cycles = 40, .visible = 4, .seed = seed});
+  s.test = make_problem(
+      {.transponders = 7, .cycles = 40, .visible = 4, .seed = seed, .duplicate_every = 6});
   const Problem& problem = s.test.problem;
   s.state = perturbed(problem, s.test.truth, perturbation, keep_known, seed + 100);
   s.state.transponder_active[6] = 0;

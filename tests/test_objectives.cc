@@ -53,6 +53,9 @@ struct ProblemSpec {
   int visible = 4;  // transponders ranged per cycle
   double noise_m = 0.0;
   std::uint64_t seed = 1;
+  // Every n-th cycle ranges its first transponder twice (n = 0: never), as a unit that repeats
+  // a reply does: two observations of one pair in one cycle.
+  int duplicate_every = 0;
 };
 
 struct TestProblem {
@@ -104,6 +107,10 @@ TestProblem make_problem(const ProblemSpec& spec) {
       range.cycle = cycle;
       range.time_s = 0.5 * k;
       drive.ranges.push_back(range);
+      if (j == 0 && spec.duplicate_every > 0 && k % spec.duplicate_every == 0) {
+        range.range_m += 0.01 + spec.noise_m * rng.normal();
+        drive.ranges.push_back(range);
+      }
     }
   }
   TestProblem out;

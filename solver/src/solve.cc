@@ -131,8 +131,10 @@ int reject_outliers(const Problem& problem, const State& state, double sigma, do
   return rejected;
 }
 
-// Unknowns left with too few ranges are taken out: a position needs two, a
-// free transponder three (fewer determine nothing and make the system singular).
+// Unknowns left with too few ranges are taken out. A position needs three: with
+// two it has two mirror solutions and, exactly determined, says nothing about
+// the transponders. A free transponder needs three (fewer determine nothing
+// and make the system singular).
 void deactivate_underdetermined(const Problem& problem, const std::vector<char>& allowed,
                                 State* state) {
   for (int pass = 0; pass < 3; ++pass) {
@@ -147,7 +149,7 @@ void deactivate_underdetermined(const Problem& problem, const std::vector<char>&
           ++count;
         }
       }
-      if (count < 2) {
+      if (count < 3) {
         state->position_active[k] = 0;
         continue;
       }
@@ -214,37 +216,35 @@ double unexplained_cycle_share(const Problem& problem, const State& state, doubl
 
 }  // namespace
 
-Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
-             const ProgressCallback& progress) {
-  const std::string invalid = options.validate();
-  if (!invalid.empty()) {
-    throw InputError("options", 0, invalid.substr(0, invalid.find(':')),
-                     invalid.substr(invalid.find(':') + 2));
-  }
-  const auto started = std::chrono::steady_clock::now();
-  auto report = [&](const char* stage, double fraction) {
-    if (progress) {
-      progress(stage, fraction);
-    }
-  };
-  const Problem problem = internal::build_problem(drive, site);
-  const double sigma = site.range_sigma_m;
+namespace {
 
-  Survey survey;
-  Summary& summary = survey.summary;
-  summary.objective = to_string(options.objective);
-  summary.ranges_total = static_cast<int>(drive.ranges.size());
-  summary.cycles_total = problem.num_cycles();
-
-  report("start values", 0.0);
+// One pass of the pipeline from the start values of `attempt` on.
+struct Attempt {
   State state;
-  std::vector<char> allowed(problem.num_obs(), 1);
+  std::vector<char> allowed;
+  Summary summary;
+  bool start_exhausted = false;  // no further seed block: stop retrying
+};
+
+Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions& options,
+                    int attempt, internal::BlockCachePtr* cache,
+                    const std::function<void(const char*, double)>& report) {
+  const double sigma = site.range_sigma_m;
+  Attempt result;
+  Summary& summary = result.summary;
+  State& state = result.state;
+  std::vector<char>& allowed = result.allowed;
+  allowed.assign(problem.num_obs(), 1);
+  const auto started = std::chrono::steady_clock::now();
+  report("start values", 0.0);
   internal::StartOptions start_options;
   start_options.range_sigma_m = sigma;
   start_options.threads = options.threads;
+  start_options.attempt = attempt;
   const internal::StartResult start =
-      internal::compute_start_values(problem, allowed, start_options, &state);
+      internal::compute_start_values(problem, allowed, start_options, &state, cache);
   summary.start_seconds = seconds_since(started);
+  result.start_exhausted = !start.ok && attempt > 0 && start.seed_block_transponders == 0;
 
   const double frame_limit = 3.0 * site.tolerance_m;
   // Ambiguous when the other handedness fits the known values about as well as
@@ -331,7 +331,7 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
 
   if (summary.termination == TerminationType::kConvergence) {
     summary.unexplained_cycle_share = unexplained_cycle_share(problem, state, sigma);
-    constexpr double kMaxUnexplained = 0.05;
+    constexpr double kMaxUnexplained = 0.015;
     if (summary.unexplained_cycle_share > kMaxUnexplained) {
       char detail[200];
       std::snprintf(detail, sizeof detail,
@@ -343,10 +343,68 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
     }
   }
 
-  report("covariance", 0.9);
-  internal::fill_results(problem, site, state, allowed, options, &survey);
+  return result;
+}
+
+}  // namespace
+
+Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
+             const ProgressCallback& progress) {
+  const std::string invalid = options.validate();
+  if (!invalid.empty()) {
+    throw InputError("options", 0, invalid.substr(0, invalid.find(':')),
+                     invalid.substr(invalid.find(':') + 2));
+  }
+  const auto started = std::chrono::steady_clock::now();
+  const Problem problem = internal::build_problem(drive, site);
+
+  // A start grown from the wrong corner of the drive can settle in a wrong but
+  // self-consistent reconstruction, which the consistency test refuses; the
+  // next attempt grows from a seed block elsewhere. The first attempt's
+  // reason is kept if none succeeds.
+  constexpr int kAttempts = 3;
+  internal::BlockCachePtr cache;
+  Attempt chosen;
+  double start_seconds = 0.0;
+  for (int attempt = 0; attempt < kAttempts; ++attempt) {
+    auto report = [&](const char* stage, double fraction) {
+      if (progress) {
+        progress(attempt == 0 ? std::string(stage)
+                              : std::string(stage) + " (attempt " + std::to_string(attempt + 1) +
+                                    ")",
+                 0.9 * fraction);
+      }
+    };
+    Attempt result = run_attempt(problem, site, options, attempt, &cache, report);
+    start_seconds += result.summary.start_seconds;
+    if (result.start_exhausted) {
+      break;
+    }
+    const bool converged = result.summary.termination == TerminationType::kConvergence;
+    if (attempt == 0 || converged) {
+      result.summary.attempts = attempt + 1;
+      chosen = std::move(result);
+    }
+    if (converged) {
+      break;
+    }
+  }
+
+  Survey survey;
+  survey.summary = chosen.summary;
+  Summary& summary = survey.summary;
+  summary.start_seconds = start_seconds;
+  summary.objective = to_string(options.objective);
+  summary.ranges_total = static_cast<int>(drive.ranges.size());
+  summary.cycles_total = problem.num_cycles();
+  if (progress) {
+    progress("covariance", 0.9);
+  }
+  internal::fill_results(problem, site, chosen.state, chosen.allowed, options, &survey);
   summary.total_seconds = seconds_since(started);
-  report("done", 1.0);
+  if (progress) {
+    progress("done", 1.0);
+  }
   return survey;
 }
 

@@ -468,6 +468,15 @@ BlockSolution solve_block(const Problem& problem, const Visibility& visibility, 
   return solution;
 }
 
+}  // namespace
+
+struct BlockCache {
+  std::vector<BlockSolution> good;
+};
+void BlockCacheDeleter::operator()(BlockCache* cache) const { delete cache; }
+
+namespace {
+
 // ---------------------------------------------------------------------------
 // Growth.
 
@@ -484,32 +493,64 @@ class Grower {
         loss_{Loss::kCauchy, std::max(3.0 * options.range_sigma_m, 0.1)},
         accept_median_(std::max(5.0 * options.range_sigma_m, 0.15)) {}
 
-  StartResult run() {
+  StartResult run(int attempt, BlockCachePtr* cache) {
     StartResult result;
     // Many small blocks, each solved on its own, then joined where they share
     // three transponders not on a line: a block decides its own mirror image,
     // so the joined layout carries no undecided sides.
-    const std::vector<Block> blocks = candidate_blocks(problem_, visibility_, kMaxBlocks);
-    std::vector<BlockSolution> good;
-    for (const Block& block : blocks) {
-      BlockSolution solution = solve_block(problem_, visibility_, block, sigma_, threads_);
-      if (solution.ok && solution.score >= kMinBlockSpread) {
-        solution.transponders = block.transponders;
-        for (int t : block.transponders) {
-          solution.coordinates.push_back(solution.state.transponder[t]);
-        }
-        solution.state = State{};  // only the block's own transponders are kept
-        good.push_back(std::move(solution));
-      }
+    BlockCachePtr local;
+    if (cache == nullptr) {
+      cache = &local;
     }
+    if (!*cache) {
+      cache->reset(new BlockCache);
+      const std::vector<Block> blocks = candidate_blocks(problem_, visibility_, kMaxBlocks);
+      for (const Block& block : blocks) {
+        BlockSolution solution = solve_block(problem_, visibility_, block, sigma_, threads_);
+        if (solution.ok && solution.score >= kMinBlockSpread) {
+          solution.transponders = block.transponders;
+          for (int t : block.transponders) {
+            solution.coordinates.push_back(solution.state.transponder[t]);
+          }
+          solution.state = State{};  // only the block's own transponders are kept
+          (*cache)->good.push_back(std::move(solution));
+        }
+      }
+      std::sort((*cache)->good.begin(), (*cache)->good.end(),
+                [](const BlockSolution& a, const BlockSolution& b) { return a.score > b.score; });
+    }
+    std::vector<BlockSolution> good = (*cache)->good;
     if (good.empty()) {
       result.message =
           "no block of four transponders seen together from well-spread positions: the drive "
           "is too short or too straight to start from";
       return result;
     }
-    std::sort(good.begin(), good.end(),
-              [](const BlockSolution& a, const BlockSolution& b) { return a.score > b.score; });
+    // The seed of attempt a is the a-th block sharing no transponder with the earlier seeds.
+    std::vector<char> used(problem_.num_transponders(), 0);
+    std::size_t seed = good.size();
+    for (std::size_t b = 0, found = 0; b < good.size(); ++b) {
+      bool disjoint = true;
+      for (int t : good[b].transponders) {
+        disjoint = disjoint && used[t] == 0;
+      }
+      if (!disjoint) {
+        continue;
+      }
+      if (static_cast<int>(found++) == attempt) {
+        seed = b;
+        break;
+      }
+      for (int t : good[b].transponders) {
+        used[t] = 1;
+      }
+    }
+    if (seed == good.size()) {
+      result.message = "no further seed block to start from";
+      return result;
+    }
+    std::rotate(good.begin(), good.begin() + static_cast<std::ptrdiff_t>(seed),
+                good.begin() + static_cast<std::ptrdiff_t>(seed) + 1);
     result.seed_block_transponders = join_blocks(good);
     result.seed_block_cycles = static_cast<int>(good.size());
     std::vector<int> located;
@@ -1264,10 +1305,11 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state) {
 }
 
 StartResult compute_start_values(const Problem& problem, const std::vector<char>& obs_allowed,
-                                 const StartOptions& options, State* state) {
+                                 const StartOptions& options, State* state,
+                                 BlockCachePtr* cache) {
   state->resize(problem);
   Grower grower(problem, obs_allowed, options, state);
-  StartResult result = grower.run();
+  StartResult result = grower.run(options.attempt, cache);
   if (!result.ok) {
     return result;
   }

@@ -7,6 +7,7 @@
 // refinement and mirror tests. The result is then moved into the site frame
 // by the rigid motion (and mirror) that best fits the known coordinates.
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -17,7 +18,18 @@ namespace lprcal::internal {
 struct StartOptions {
   double range_sigma_m = 0.03;
   int threads = 1;
+  // Which seed block to grow from: 0 the best spread one, 1 the best one that
+  // shares no transponder with it, and so on. A retry after an inconsistent
+  // result starts elsewhere in the drive.
+  int attempt = 0;
 };
+
+// Solved blocks, kept between attempts on the same problem.
+struct BlockCache;
+struct BlockCacheDeleter {
+  void operator()(BlockCache* cache) const;
+};
+using BlockCachePtr = std::unique_ptr<BlockCache, BlockCacheDeleter>;
 
 // Transponders that lost more than `share` of their ranges in the residual
 // test sit in a wrong local minimum more often than in a burst of multipath:
@@ -46,7 +58,8 @@ struct StartResult {
 };
 
 StartResult compute_start_values(const Problem& problem, const std::vector<char>& obs_allowed,
-                                 const StartOptions& options, State* state);
+                                 const StartOptions& options, State* state,
+                                 BlockCachePtr* cache = nullptr);
 
 // Mirror test: each free transponder is re-fitted (positions held) from its
 // mirror image about the line of the positions that see it; kept where that

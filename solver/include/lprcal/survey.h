@@ -54,6 +54,7 @@ struct Summary {
   std::string objective;      // "range" or "seed"
   std::string linear_solver;  // "dense" or "cholmod"
   int iterations = 0;         // iterations of the final refinement
+  int attempts = 1;           // start-value attempts made (a retry grows from elsewhere)
   double initial_cost = 0.0;  // objective at the start values
   double final_cost = 0.0;
   double start_seconds = 0.0;   // start-value pipeline

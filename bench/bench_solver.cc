@@ -1,0 +1,311 @@
+// Google Benchmark cases of the survey solver (docs/performance.md):
+//   BM_Solve/<kind>/<seed>         the whole solve() from no start values
+//   BM_RefineFromTruth/<kind>      Levenberg-Marquardt alone, from the perturbed truth
+//   BM_SchurStep/<kind>/<solver>   one linearisation and Schur-complement solve at the truth
+// Simulations and problem set-up happen outside the timed loops.
+
+#include <benchmark/benchmark.h>
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <random>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "block_system.h"
+#include "levenberg_marquardt.h"
+#include "lprcal/simulate.h"
+#include "lprcal/solve.h"
+#include "lprcal/survey.h"
+#include "objectives.h"
+#include "problem.h"
+
+namespace lprcal {
+namespace {
+
+using internal::ActiveSet;
+using internal::BlockSystem;
+using internal::Problem;
+using internal::State;
+using internal::Vec2;
+
+// The Cauchy scale of the default solve: 3 sigma of the simulated 3 cm range noise.
+constexpr double kCauchyScaleM = 0.09;
+// Perturbation of the oracle start, 1 sigma per coordinate, and its fixed seed.
+constexpr double kPerturbationM = 0.2;
+constexpr std::uint64_t kPerturbationSeed = 20240601;
+
+// Peak resident set size of the process so far (ru_maxrss is in KiB on Linux).
+double peak_rss_mb() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<double>(usage.ru_maxrss) / 1024.0;
+}
+
+// Simulations are cached: Google Benchmark calls a case several times while
+// it settles on an iteration count, and the simulation is not what is timed.
+const Simulation& simulation_of(SiteKind kind, std::uint64_t seed) {
+  static std::map<std::pair<int, std::uint64_t>, std::unique_ptr<Simulation>> cache;
+  auto& entry = cache[{static_cast<int>(kind), seed}];
+  if (!entry) {
+    SimulationOptions options;
+    options.kind = kind;
+    options.seed = seed;
+    entry = std::make_unique<Simulation>(simulate(options));
+  }
+  return *entry;
+}
+
+struct Errors {
+  double rms_m = std::nan("");
+  double max_m = std::nan("");
+  int compared = 0;
+};
+
+// Errors of the located transponders that are not fully known, against the truth.
+Errors survey_errors(const Survey& survey, const Simulation& simulation) {
+  std::map<long long, Vec2> truth;
+  for (const TruePosition& t : simulation.truth) {
+    truth[t.key] = Vec2(t.x_m, t.y_m);
+  }
+  Errors errors;
+  double sum = 0.0;
+  double max = 0.0;
+  for (const TransponderResult& row : survey.transponders) {
+    if (row.status == TransponderStatus::kKnown || !std::isfinite(row.x_m) ||
+        truth.count(row.id) == 0) {
+      continue;
+    }
+    const double e = (Vec2(row.x_m, row.y_m) - truth.at(row.id)).norm();
+    sum += e * e;
+    max = std::max(max, e);
+    ++errors.compared;
+  }
+  if (errors.compared > 0) {
+    errors.rms_m = std::sqrt(sum / errors.compared);
+    errors.max_m = max;
+  }
+  return errors;
+}
+
+// The solver's view of a simulation with the true geometry as its state.
+struct Oracle {
+  Problem problem;
+  State truth;
+};
+
+Oracle make_oracle(const Simulation& simulation) {
+  Oracle oracle;
+  oracle.problem = internal::build_problem(simulation.drive, simulation.site);
+  const Problem& problem = oracle.problem;
+  oracle.truth.resize(problem);
+  std::map<long long, Vec2> transponders;
+  for (const TruePosition& t : simulation.truth) {
+    transponders[t.key] = Vec2(t.x_m, t.y_m);
+  }
+  std::map<long long, Vec2> positions;
+  for (const TruePosition& b : simulation.truth_trajectory) {
+    positions[b.key] = Vec2(b.x_m, b.y_m);
+  }
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    oracle.truth.transponder[t] = transponders.at(problem.transponder_ids[t]);
+    oracle.truth.transponder_active[t] = 1;
+  }
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    oracle.truth.position[k] = positions.at(problem.cycle_ids[k]);
+    // Fewer than three ranges leave a position (nearly) undetermined.
+    oracle.truth.position_active[k] = problem.cycle_begin[k + 1] - problem.cycle_begin[k] >= 3;
+  }
+  return oracle;
+}
+
+// The truth with Gaussian noise on every free transponder coordinate and every position.
+State perturbed(const Problem& problem, const State& truth) {
+  std::mt19937_64 rng(kPerturbationSeed);
+  std::normal_distribution<double> noise(0.0, kPerturbationM);
+  State state = truth;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      const double delta = noise(rng);
+      if (!problem.fixed[t][c]) {
+        state.transponder[t](c) += delta;
+      }
+    }
+  }
+  for (Vec2& b : state.position) {
+    b.x() += noise(rng);
+    b.y() += noise(rng);
+  }
+  return state;
+}
+
+double transponder_rms_error(const Problem& problem, const State& state, const State& truth) {
+  double sum = 0.0;
+  int count = 0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (!problem.fully_known(t)) {
+      sum += (state.transponder[t] - truth.transponder[t]).squaredNorm();
+      ++count;
+    }
+  }
+  return count > 0 ? std::sqrt(sum / count) : 0.0;
+}
+
+void BM_Solve(benchmark::State& state, SiteKind kind, std::uint64_t seed) {
+  const Simulation& simulation = simulation_of(kind, seed);
+  const SolveOptions options;
+  Survey survey;
+  double start_seconds = 0.0;
+  double refine_seconds = 0.0;
+  for (auto _ : state) {
+    survey = solve(simulation.drive, simulation.site, options);
+    benchmark::DoNotOptimize(survey.transponders.data());
+    start_seconds += survey.summary.start_seconds;
+    refine_seconds += survey.summary.refine_seconds;
+  }
+  const Errors errors = survey_errors(survey, simulation);
+  const Summary& summary = survey.summary;
+  state.counters["start_s"] = benchmark::Counter(start_seconds, benchmark::Counter::kAvgIterations);
+  state.counters["refine_s"] =
+      benchmark::Counter(refine_seconds, benchmark::Counter::kAvgIterations);
+  state.counters["lm_iterations"] = summary.iterations;
+  state.counters["transponders"] = static_cast<double>(simulation.truth.size());
+  state.counters["transponders_ok"] = summary.transponders_ok;
+  state.counters["transponders_known"] = summary.transponders_known;
+  state.counters["cycles"] = summary.cycles_total;
+  state.counters["rms_error_m"] = errors.rms_m;
+  state.counters["max_error_m"] = errors.max_m;
+  state.counters["converged"] = summary.termination == TerminationType::kConvergence ? 1.0 : 0.0;
+  state.counters["peak_rss_mb"] = peak_rss_mb();
+  state.SetLabel(std::string(to_string(summary.termination)) + ", " + summary.linear_solver +
+                 (summary.usable() ? "" : ": " + summary.message));
+}
+
+void BM_RefineFromTruth(benchmark::State& state, SiteKind kind) {
+  const Simulation& simulation = simulation_of(kind, 1);
+  const Oracle oracle = make_oracle(simulation);
+  const Problem& problem = oracle.problem;
+  const State start = perturbed(problem, oracle.truth);
+  const ActiveSet active = ActiveSet::from_state(problem, start, {}, /*fix_known=*/true);
+  const internal::RangeObjective objective(problem,
+                                           internal::RobustLoss{Loss::kCauchy, kCauchyScaleM});
+  // The tolerances of the solve's final refinement.
+  const SolveOptions solve_options;
+  internal::LmOptions lm;
+  lm.max_iterations = solve_options.max_iterations;
+  lm.function_tolerance = solve_options.function_tolerance;
+  lm.parameter_tolerance = solve_options.parameter_tolerance;
+  State refined;
+  internal::LmResult result;
+  std::string solver_name;
+  long long total_lm_iterations = 0;
+  double lm_seconds = 0.0;
+  for (auto _ : state) {
+    refined = start;
+    const auto begin = std::chrono::steady_clock::now();
+    internal::SchurSolver solver(problem, active, solve_options.linear_solver,
+                                 solve_options.dense_limit, solve_options.threads);
+    result = internal::levenberg_marquardt(problem, active, objective, solver, lm, &refined);
+    lm_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+    total_lm_iterations += result.iterations;
+    solver_name = solver.linear_solver_name();
+  }
+  state.counters["lm_iterations"] = result.iterations;
+  state.counters["per_iteration_s"] =
+      total_lm_iterations > 0 ? lm_seconds / static_cast<double>(total_lm_iterations) : 0.0;
+  state.counters["start_rms_error_m"] = transponder_rms_error(problem, start, oracle.truth);
+  state.counters["rms_error_m"] = transponder_rms_error(problem, refined, oracle.truth);
+  state.counters["converged"] = result.termination == TerminationType::kConvergence ? 1.0 : 0.0;
+  state.counters["peak_rss_mb"] = peak_rss_mb();
+  state.SetLabel(std::string(to_string(result.termination)) + ", " + solver_name + ": " +
+                 result.message);
+}
+
+void BM_SchurStep(benchmark::State& state, SiteKind kind, LinearSolverType type) {
+  const Simulation& simulation = simulation_of(kind, 1);
+  const Oracle oracle = make_oracle(simulation);
+  const Problem& problem = oracle.problem;
+  const ActiveSet active = ActiveSet::from_state(problem, oracle.truth, {}, /*fix_known=*/true);
+  const internal::RangeObjective objective(problem,
+                                           internal::RobustLoss{Loss::kCauchy, kCauchyScaleM});
+  const SolveOptions solve_options;
+  // Symbolic analysis happens once per refinement, not per step: outside the loop.
+  internal::SchurSolver solver(problem, active, type, solve_options.dense_limit,
+                               solve_options.threads);
+  BlockSystem system;
+  std::vector<Vec2> dT;
+  std::vector<Vec2> dB;
+  // The LM's initial damping.
+  const double lambda = internal::LmOptions{}.initial_lambda;
+  bool ok = true;
+  for (auto _ : state) {
+    objective.linearize(oracle.truth, active, &system);
+    ok = solver.solve(system, lambda, &dT, &dB) && ok;
+    benchmark::DoNotOptimize(dT.data());
+    benchmark::DoNotOptimize(dB.data());
+  }
+  if (!ok) {
+    state.SkipWithError("the reduced system is not positive definite");
+  }
+  state.counters["free_coordinates"] = static_cast<double>(
+      std::count(active.transponder_free.begin(), active.transponder_free.end(), 1));
+  state.counters["cycles"] = problem.num_cycles();
+  state.counters["observations"] = problem.num_obs();
+  state.counters["peak_rss_mb"] = peak_rss_mb();
+  state.SetLabel(solver.linear_solver_name());
+}
+
+struct Kind {
+  SiteKind kind;
+  std::uint64_t solve_seed;  // the loop's start values fail on some seeds; 5 works
+};
+constexpr Kind kKinds[] = {
+    {SiteKind::kSeed, 1},
+    {SiteKind::kHall, 1},
+    {SiteKind::kLoop, 5},
+};
+
+void register_benchmarks() {
+  for (const Kind& k : kKinds) {
+    const std::string name =
+        std::string("BM_Solve/") + to_string(k.kind) + "/" + std::to_string(k.solve_seed);
+    benchmark::RegisterBenchmark(name.c_str(), BM_Solve, k.kind, k.solve_seed)
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+  }
+  for (const Kind& k : kKinds) {
+    const std::string name = std::string("BM_RefineFromTruth/") + to_string(k.kind);
+    benchmark::RegisterBenchmark(name.c_str(), BM_RefineFromTruth, k.kind)
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+  }
+  for (const Kind& k : kKinds) {
+    for (const LinearSolverType type : {LinearSolverType::kDense, LinearSolverType::kCholmod}) {
+      const std::string name =
+          std::string("BM_SchurStep/") + to_string(k.kind) + "/" + to_string(type);
+      benchmark::RegisterBenchmark(name.c_str(), BM_SchurStep, k.kind, type)
+          ->Unit(benchmark::kMicrosecond)
+          ->UseRealTime();
+    }
+  }
+}
+
+}  // namespace
+}  // namespace lprcal
+
+int main(int argc, char** argv) {
+  lprcal::register_benchmarks();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) {
+    return 1;
+  }
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}
