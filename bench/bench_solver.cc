@@ -125,22 +125,54 @@ Oracle make_oracle(const Simulation& simulation) {
   return oracle;
 }
 
+// Normal numbers from std::mt19937_64 by Marsaglia's polar method, made here
+// because std::normal_distribution differs between standard libraries: the
+// oracle start is the same wherever the benchmark is built.
+class Gaussian {
+ public:
+  explicit Gaussian(std::uint64_t seed) : rng_(seed) {}
+  double operator()(double sigma) {
+    if (has_spare_) {
+      has_spare_ = false;
+      return sigma * spare_;
+    }
+    double u = 0.0;
+    double v = 0.0;
+    double s = 0.0;
+    do {
+      u = 2.0 * uniform() - 1.0;
+      v = 2.0 * uniform() - 1.0;
+      s = u * u + v * v;
+    } while (s >= 1.0 || s == 0.0);
+    const double factor = std::sqrt(-2.0 * std::log(s) / s);
+    spare_ = v * factor;
+    has_spare_ = true;
+    return sigma * u * factor;
+  }
+
+ private:
+  double uniform() { return static_cast<double>(rng_() >> 11) * 0x1.0p-53; }
+
+  std::mt19937_64 rng_;
+  double spare_ = 0.0;
+  bool has_spare_ = false;
+};
+
 // The truth with Gaussian noise on every free transponder coordinate and every position.
 State perturbed(const Problem& problem, const State& truth) {
-  std::mt19937_64 rng(kPerturbationSeed);
-  std::normal_distribution<double> noise(0.0, kPerturbationM);
+  Gaussian noise(kPerturbationSeed);
   State state = truth;
   for (int t = 0; t < problem.num_transponders(); ++t) {
     for (int c = 0; c < 2; ++c) {
-      const double delta = noise(rng);
+      const double delta = noise(kPerturbationM);
       if (!problem.fixed[t][c]) {
         state.transponder[t](c) += delta;
       }
     }
   }
   for (Vec2& b : state.position) {
-    b.x() += noise(rng);
-    b.y() += noise(rng);
+    b.x() += noise(kPerturbationM);
+    b.y() += noise(kPerturbationM);
   }
   return state;
 }

@@ -3,8 +3,8 @@
 
     scripts/benchmark-table.py build/bench.json
 
-Python standard library only. With --benchmark_repetitions the mean and median
-rows are shown; without, the single run of each case.
+Python standard library only. With --benchmark_repetitions each case shows the
+median of its repetitions (robust on a shared machine); without, its single run.
 """
 
 import json
@@ -54,11 +54,10 @@ def count(value):
 
 def case_name(run):
     name = run["name"]
-    aggregate = run.get("aggregate_name")
     base = run.get("run_name", name)
     if base.endswith("/real_time"):
         base = base[: -len("/real_time")]
-    return f"{base} ({aggregate})" if aggregate else base
+    return base
 
 
 def row(run):
@@ -137,13 +136,16 @@ def main(argv):
         print(f"benchmark-table: cannot read {argv[1]}: {e}", file=sys.stderr)
         return 1
     runs = data.get("benchmarks", [])
+    repetitions = max((int(r.get("repetitions", 1)) for r in runs), default=1)
     if any(r.get("run_type") == "aggregate" for r in runs):
-        runs = [r for r in runs if r.get("aggregate_name") in ("mean", "median")]
+        runs = [r for r in runs if r.get("aggregate_name") == "median"]
     print("| " + " | ".join(COLUMNS) + " |")
     print("|" + "|".join("---" for _ in COLUMNS) + "|")
     for run in runs:
         print("| " + " | ".join(row(run)) + " |")
     print()
+    if repetitions > 1:
+        print(f"Median of {repetitions} repetitions per case.")
     for line in machine_lines(data.get("context", {})):
         print(line)
     return 0

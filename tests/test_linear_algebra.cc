@@ -111,7 +111,7 @@ TestProblem make_problem(const ProblemSpec& spec) {
       range.time_s = 0.5 * k;
       drive.ranges.push_back(range);
       if (j == 0 && spec.duplicate_every > 0 && k % spec.duplicate_every == 0) {
-        range.range_m += 0.01 + spec.noise_m * rng.normal();
+        range.range_m += spec.noise_m * rng.normal();  // exact twice if noise-free
         drive.ranges.push_back(range);
       }
     }

@@ -108,7 +108,7 @@ TestProblem make_problem(const ProblemSpec& spec) {
       range.time_s = 0.5 * k;
       drive.ranges.push_back(range);
       if (j == 0 && spec.duplicate_every > 0 && k % spec.duplicate_every == 0) {
-        range.range_m += 0.01 + spec.noise_m * rng.normal();
+        range.range_m += spec.noise_m * rng.normal();  // exact twice if noise-free
         drive.ranges.push_back(range);
       }
     }
@@ -287,7 +287,8 @@ void expect_hessian_near(const Eigen::MatrixXd& value, const Eigen::MatrixXd& re
 }
 
 // A small problem away from its minimum: noisy ranges, a perturbed state, one position
-// inactive and two ranges not allowed (they must drop out of cost and derivatives alike).
+// inactive and two ranges not allowed (they must drop out of cost and derivatives alike), and
+// some cycles ranging one transponder twice.
 struct Linearisation {
   TestProblem test;
   State state;
@@ -297,8 +298,12 @@ struct Linearisation {
 Linearisation make_linearisation(double noise_m, double perturbation, bool fix_known,
                                  std::uint64_t seed) {
   Linearisation l;
-  l.test = make_problem(
-      {.transponders = 6, .cycles = 30, .visible = 4, .noise_m = noise_m, .seed = seed});
+  l.test = make_problem({.transponders = 6,
+                         .cycles = 30,
+                         .visible = 4,
+                         .noise_m = noise_m,
+                         .seed = seed,
+                         .duplicate_every = 5});
   const Problem& problem = l.test.problem;
   l.state = perturbed(problem, l.test.truth, perturbation, /*keep_known=*/fix_known, seed + 1);
   l.state.position_active[7] = 0;

@@ -32,7 +32,7 @@ struct SolveOptions {
   double function_tolerance = 1e-12;  // relative decrease of the cost
   double parameter_tolerance = 1e-9;  // step norm relative to the parameter norm
   // Weight of the quartic known-coordinate penalty of the seed objective.
-  double seed_gamma = 1e6;
+  double seed_gamma = 1e10;
   LinearSolverType linear_solver = LinearSolverType::kAutomatic;
   // Reduced systems with more free coordinates than this use CHOLMOD.
   int dense_limit = 600;
