@@ -461,11 +461,10 @@ TEST(SchurSolverTest, DenseRejectsIndefiniteReducedSystem) {
   expect_indefinite_reduced_system_rejected(LinearSolverType::kDense);
 }
 
-// Disabled until reduced_solver_cholmod.cc detects indefinite matrices: CHOLMOD's default
-// simplicial factorisation is LDL^T, which succeeds on an indefinite matrix (negative D), so
-// factorize() returns true and solve() hands back a step of an indefinite system. Setting
-// common_.final_ll = 1 (LL^T, which reports CHOLMOD_NOT_POSDEF) fixes it.
-TEST(SchurSolverTest, DISABLED_CholmodRejectsIndefiniteReducedSystem) {
+// CHOLMOD's default simplicial factorisation is LDL^T, which succeeds on an indefinite
+// matrix (negative D): factorize() must still refuse, as the damping relies on it
+// (reduced_solver_cholmod.cc asks for LL^T, which reports CHOLMOD_NOT_POSDEF).
+TEST(SchurSolverTest, CholmodRejectsIndefiniteReducedSystem) {
   expect_indefinite_reduced_system_rejected(LinearSolverType::kCholmod);
 }
 
@@ -731,8 +730,8 @@ TEST(ReducedSolverTest, DenseRejectsIndefiniteMatrix) {
   expect_indefinite_matrix_rejected(false);
 }
 
-// Disabled for the reason given at SchurSolverTest.DISABLED_CholmodRejectsIndefiniteReducedSystem.
-TEST(ReducedSolverTest, DISABLED_CholmodRejectsIndefiniteMatrix) {
+// See SchurSolverTest.CholmodRejectsIndefiniteReducedSystem.
+TEST(ReducedSolverTest, CholmodRejectsIndefiniteMatrix) {
   expect_indefinite_matrix_rejected(true);
 }
 

@@ -259,11 +259,16 @@ Eigen::MatrixXd numeric_hessian(const Objective& objective, const State& state,
 
 // Componentwise relative agreement; components far below the largest (where a relative test
 // would only measure cancellation) are held to the same absolute error as one at 1e-3 of it.
+// Coordinates flagged in `skip` are not compared.
 void expect_gradient_near(const Eigen::VectorXd& value, const Eigen::VectorXd& reference,
-                          const std::vector<Coordinate>& xs, double tolerance) {
+                          const std::vector<Coordinate>& xs, double tolerance,
+                          const std::vector<char>& skip = {}) {
   const double floor = 1e-3 * reference.cwiseAbs().maxCoeff();
   ASSERT_GT(floor, 0.0);
   for (int i = 0; i < reference.size(); ++i) {
+    if (!skip.empty() && skip[i] != 0) {
+      continue;
+    }
     const double scale = std::max(std::abs(reference(i)), floor);
     EXPECT_LE(std::abs(value(i) - reference(i)), tolerance * scale)
         << (xs[i].position ? "position " : "transponder ") << xs[i].index << " axis " << xs[i].axis
@@ -400,15 +405,39 @@ TEST(RangeObjectiveTest, GradientMatchesFiniteDifferencesForEveryLoss) {
   ASSERT_GE(beyond, 10);
   const std::vector<Coordinate> xs = free_coordinates(problem, l.active);
   ASSERT_EQ(xs.size(), 8u + 2u * 29u);  // known coordinates held
+  // h = 1e-4 m: O(h^4) truncation against a loss that bends on a 0.1 m scale, and rounding of
+  // eps * cost / h, both near 1e-12.
+  constexpr double kStep = 1e-4;
+  constexpr double kScale = 0.1;
+  // Huber's rho(e^2) has a jump in its second derivative at |e| = scale, and a stencil across
+  // it is only O(h) accurate. A residual moves by at most the step when one coordinate does,
+  // so coordinates with a residual within the stencil's reach (2h) of the kink are left out.
+  std::vector<char> near_kink(xs.size(), 0);
+  for (std::size_t i = 0; i < xs.size(); ++i) {
+    for (int k = 0; k < problem.num_cycles(); ++k) {
+      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+        const bool involved =
+            xs[i].position ? xs[i].index == k : xs[i].index == problem.obs[o].transponder;
+        if (!involved || l.active.obs_used[o] == 0) {
+          continue;
+        }
+        const double e =
+            std::abs(predicted_range(problem, l.state, problem.obs[o], k) - problem.obs[o].range_m);
+        if (std::abs(e - kScale) <= 3.0 * kStep) {
+          near_kink[i] = 1;
+        }
+      }
+    }
+  }
+  ASSERT_LE(std::count(near_kink.begin(), near_kink.end(), 1), 3);
   for (Loss loss : {Loss::kCauchy, Loss::kHuber, Loss::kNone}) {
     SCOPED_TRACE(to_string(loss));
-    const RangeObjective objective(problem, RobustLoss{loss, 0.1});
+    const RangeObjective objective(problem, RobustLoss{loss, kScale});
     BlockSystem system;
     objective.linearize(l.state, l.active, &system);
-    // h = 1e-4 m: O(h^4) truncation against a loss that bends on a 0.1 m scale, and rounding
-    // of eps * cost / h, both near 1e-12.
     expect_gradient_near(gradient_vector(system, xs),
-                         numeric_gradient(objective, l.state, l.active, xs, 1e-4), xs, 1e-6);
+                         numeric_gradient(objective, l.state, l.active, xs, kStep), xs, 1e-6,
+                         loss == Loss::kHuber ? near_kink : std::vector<char>{});
   }
 }
 

@@ -159,7 +159,9 @@ bool SchurSolver::reduce(const BlockSystem& system, double lambda) {
       }
       Mat2 inverse;
       if (!invert_spd(damped(system.bb[k], lambda), &inverse)) {
-        // A position seen by fewer than two independent ranges; damping makes it regular.
+        // A position whose ranges do not fix it (lines of sight parallel): the
+        // system is regularised for this block (at least 1e-8 damping plus
+        // 1e-9 I), which the gain ratio of the caller then judges like any step.
         if (!invert_spd(damped(system.bb[k], std::max(lambda, 1e-8)) +
                             Mat2::Identity() * 1e-9,
                         &inverse)) {

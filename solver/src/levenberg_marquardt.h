@@ -31,7 +31,7 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
                              const Objective& objective, SchurSolver& solver,
                              const LmOptions& options, State* state);
 
-// Gradient of `objective` at `state` as one vector [T_0, T_1, ..., B_0, ...] (tests, diagnostics).
+// Largest absolute gradient entry over the free unknowns of `system` (convergence test, tests).
 double max_abs_gradient(const BlockSystem& system, const ActiveSet& active);
 
 }  // namespace lprcal::internal

@@ -22,6 +22,11 @@ class CholmodReducedSolver final : public ReducedSystemSolver {
     cholmod_start(&common_);
     common_.print = 0;
     common_.error_handler = nullptr;
+    // Always LL': CHOLMOD's default for small systems is LDL', which succeeds on
+    // an indefinite matrix, while the caller relies on a failed factorisation to
+    // raise the damping (Newton's Hessian is indefinite far from the minimum).
+    common_.final_ll = 1;
+    common_.supernodal = CHOLMOD_AUTO;
     // Upper triangle in compressed columns. Column c holds, for every block
     // (i, j) with i <= j and 2j or 2j+1 == c, the rows of block row i.
     std::vector<std::vector<std::pair<int, int>>> columns(dimension);  // (row, value slot)
