@@ -1,7 +1,9 @@
 // Google Benchmark cases of the survey solver (docs/performance.md):
-//   BM_Solve/<kind>/<seed>         the whole solve() from no start values
-//   BM_RefineFromTruth/<kind>      Levenberg-Marquardt alone, from the perturbed truth
-//   BM_SchurStep/<kind>/<solver>   one linearisation and Schur-complement solve at the truth
+//   BM_Solve/<kind>/<seed>                 the whole solve() from no start values, all cores
+//   BM_RefineFromTruth/<kind>              Levenberg-Marquardt alone, from the perturbed truth
+//   BM_SchurStep/<kind>/<solver>           one linearisation and Schur solve at the truth
+// and, for the sites large enough for the solver to use threads (hall, loop),
+//   BM_Solve/<kind>/<seed>/solver_threads:1, BM_RefineFromTruth/<kind>/solver_threads:1.
 // Simulations and problem set-up happen outside the timed loops.
 
 #include <benchmark/benchmark.h>
@@ -189,9 +191,10 @@ double transponder_rms_error(const Problem& problem, const State& state, const S
   return count > 0 ? std::sqrt(sum / count) : 0.0;
 }
 
-void BM_Solve(benchmark::State& state, SiteKind kind, std::uint64_t seed) {
+void BM_Solve(benchmark::State& state, SiteKind kind, std::uint64_t seed, int threads) {
   const Simulation& simulation = simulation_of(kind, seed);
-  const SolveOptions options;
+  SolveOptions options;
+  options.threads = threads;
   Survey survey;
   double start_seconds = 0.0;
   double refine_seconds = 0.0;
@@ -219,7 +222,7 @@ void BM_Solve(benchmark::State& state, SiteKind kind, std::uint64_t seed) {
                  (summary.usable() ? "" : ": " + summary.message));
 }
 
-void BM_RefineFromTruth(benchmark::State& state, SiteKind kind) {
+void BM_RefineFromTruth(benchmark::State& state, SiteKind kind, int threads) {
   const Simulation& simulation = simulation_of(kind, 1);
   const Oracle oracle = make_oracle(simulation);
   const Problem& problem = oracle.problem;
@@ -242,7 +245,7 @@ void BM_RefineFromTruth(benchmark::State& state, SiteKind kind) {
     refined = start;
     const auto begin = std::chrono::steady_clock::now();
     internal::SchurSolver solver(problem, active, solve_options.linear_solver,
-                                 solve_options.dense_limit, solve_options.threads);
+                                 solve_options.dense_limit, threads);
     result = internal::levenberg_marquardt(problem, active, objective, solver, lm, &refined);
     lm_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
     total_lm_iterations += result.iterations;
@@ -295,7 +298,7 @@ void BM_SchurStep(benchmark::State& state, SiteKind kind, LinearSolverType type)
 
 struct Kind {
   SiteKind kind;
-  std::uint64_t solve_seed;  // the loop's start values fail on some seeds; 5 works
+  std::uint64_t solve_seed;  // the loop's start values have failed on some seeds; 5 works
 };
 constexpr Kind kKinds[] = {
     {SiteKind::kSeed, 1},
@@ -307,13 +310,35 @@ void register_benchmarks() {
   for (const Kind& k : kKinds) {
     const std::string name =
         std::string("BM_Solve/") + to_string(k.kind) + "/" + std::to_string(k.solve_seed);
-    benchmark::RegisterBenchmark(name.c_str(), BM_Solve, k.kind, k.solve_seed)
+    benchmark::RegisterBenchmark(name.c_str(), BM_Solve, k.kind, k.solve_seed, 0)
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+  }
+  // The solver parallelises over cycles only from 2048 cycles on (hall, loop): how much the
+  // second thread gives, or costs.
+  for (const Kind& k : kKinds) {
+    if (k.kind == SiteKind::kSeed) {
+      continue;
+    }
+    const std::string name = std::string("BM_Solve/") + to_string(k.kind) + "/" +
+                             std::to_string(k.solve_seed) + "/solver_threads:1";
+    benchmark::RegisterBenchmark(name.c_str(), BM_Solve, k.kind, k.solve_seed, 1)
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
   }
   for (const Kind& k : kKinds) {
     const std::string name = std::string("BM_RefineFromTruth/") + to_string(k.kind);
-    benchmark::RegisterBenchmark(name.c_str(), BM_RefineFromTruth, k.kind)
+    benchmark::RegisterBenchmark(name.c_str(), BM_RefineFromTruth, k.kind, 0)
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+  }
+  for (const Kind& k : kKinds) {
+    if (k.kind == SiteKind::kSeed) {
+      continue;
+    }
+    const std::string name =
+        std::string("BM_RefineFromTruth/") + to_string(k.kind) + "/solver_threads:1";
+    benchmark::RegisterBenchmark(name.c_str(), BM_RefineFromTruth, k.kind, 1)
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
   }

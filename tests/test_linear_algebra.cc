@@ -502,10 +502,10 @@ TEST(ReducedSolverTest, DenseAndCholmodAgreeOnSimulatedSeedSite) {
 }
 
 TEST(SchurSolverTest, ThreadedReductionMatchesSerialAndReference) {
-  // From 2048 cycles on the reduction runs in per-thread partial sums; the result must not
-  // depend on it (beyond rounding).
+  // From 50000 cycles on the reduction runs in per-thread partial sums (block_system.cc,
+  // kMinCyclesForThreads); the result must not depend on it (beyond rounding).
   const TestProblem test =
-      make_problem({.transponders = 8, .cycles = 2600, .visible = 5, .noise_m = 0.02, .seed = 31});
+      make_problem({.transponders = 8, .cycles = 52000, .visible = 5, .noise_m = 0.02, .seed = 31});
   const Problem& problem = test.problem;
   const State state = perturbed(problem, test.truth, 0.2, /*keep_known=*/true, 32);
   const ActiveSet active = ActiveSet::from_state(problem, state, {}, /*fix_known=*/true);

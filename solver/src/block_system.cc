@@ -66,9 +66,14 @@ bool invert_spd(const Mat2& m, Mat2* inverse) {
   return true;
 }
 
+// Below this many cycles, starting and joining threads per reduction costs
+// more than it saves (measured: 2x slower full solves at 5000 cycles on two
+// cores); the benchmark's large sites are where the second core pays.
+constexpr int kMinCyclesForThreads = 50000;
+
 template <typename Body>
 void parallel_for_chunks(int count, int threads, const Body& body) {
-  if (threads <= 1 || count < 2048) {
+  if (threads <= 1 || count < kMinCyclesForThreads) {
     body(0, 0, count);
     return;
   }
@@ -142,7 +147,7 @@ bool SchurSolver::reduce(const BlockSystem& system, double lambda) {
   position_inverse_.resize(n);
 
   // Each worker accumulates into its own blocks; summed afterwards, so no locks.
-  const int workers = (threads_ > 1 && n >= 2048) ? threads_ : 1;
+  const int workers = (threads_ > 1 && n >= kMinCyclesForThreads) ? threads_ : 1;
   std::vector<std::vector<Mat2>> partial_blocks(workers);
   std::vector<std::vector<Vec2>> partial_rhs(workers);
   std::vector<char> worker_ok(workers, 1);

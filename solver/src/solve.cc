@@ -401,6 +401,19 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
     progress("covariance", 0.9);
   }
   internal::fill_results(problem, site, chosen.state, chosen.allowed, options, &survey);
+  if (summary.termination != TerminationType::kConvergence) {
+    // A refused survey reports no positions: a caller reading the rows alone
+    // must not find a transponder marked ok that the solve itself disowned.
+    for (TransponderResult& row : survey.transponders) {
+      if (row.status == TransponderStatus::kOk || row.status == TransponderStatus::kPoor) {
+        row.x_m = row.y_m = row.sigma_x_m = row.sigma_y_m = row.cov_xy_m2 = kNotGiven;
+        row.error_radius95_m = kNotGiven;
+        row.status = TransponderStatus::kUnobservable;
+      }
+    }
+    summary.transponders_unobservable += summary.transponders_ok + summary.transponders_poor;
+    summary.transponders_ok = summary.transponders_poor = 0;
+  }
   summary.total_seconds = seconds_since(started);
   if (progress) {
     progress("done", 1.0);
