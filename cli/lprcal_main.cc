@@ -66,7 +66,8 @@ lprcal::ProgressCallback stderr_progress(bool quiet) {
 
 lprcal::SolveOptions solve_options(const SolveArguments& args) {
   lprcal::SolveOptions options;
-  options.objective = args.objective == "seed" ? lprcal::Objective::kSeed : lprcal::Objective::kRange;
+  options.objective =
+      args.objective == "seed" ? lprcal::Objective::kSeed : lprcal::Objective::kRange;
   if (args.loss == "huber") {
     options.loss = lprcal::Loss::kHuber;
   } else if (args.loss == "none") {
@@ -79,8 +80,8 @@ lprcal::SolveOptions solve_options(const SolveArguments& args) {
 int run_solve(const SolveArguments& args) {
   const lprcal::Drive drive = lprcal::read_drive_csv(args.drive);
   const lprcal::Site site = lprcal::read_site_toml(args.site);
-  const lprcal::Survey survey = lprcal::solve(drive, site, solve_options(args),
-                                              stderr_progress(args.quiet));
+  const lprcal::Survey survey =
+      lprcal::solve(drive, site, solve_options(args), stderr_progress(args.quiet));
   std::printf("%s\n", survey.summary.one_line().c_str());
   if (!survey.summary.usable()) {
     std::fprintf(stderr, "lprcal: %s: no table written: %s\n", args.drive.c_str(),
@@ -134,8 +135,8 @@ int run_demo(const SimulateArguments& args) {
   std::printf("lprcal demo: simulated '%s': %zu transponders, %zu cycles, %zu ranges\n",
               simulation.site.name.c_str(), simulation.truth.size(),
               simulation.truth_trajectory.size(), simulation.drive.ranges.size());
-  const lprcal::Survey survey =
-      lprcal::solve(simulation.drive, simulation.site, lprcal::SolveOptions{}, stderr_progress(false));
+  const lprcal::Survey survey = lprcal::solve(simulation.drive, simulation.site,
+                                              lprcal::SolveOptions{}, stderr_progress(false));
   std::map<long long, const lprcal::TruePosition*> truth;
   for (const auto& t : simulation.truth) {
     truth[t.key] = &t;
@@ -160,9 +161,10 @@ int run_demo(const SimulateArguments& args) {
   }
   std::printf("\n%s\n", survey.summary.one_line().c_str());
   if (compared > 0) {
-    std::printf("error against the simulated truth: rms %.4f m, max %.4f m over %d transponders "
-                "(tolerance %.3f m)\n",
-                std::sqrt(sum_squares / compared), max_error, compared, simulation.site.tolerance_m);
+    std::printf(
+        "error against the simulated truth: rms %.4f m, max %.4f m over %d transponders "
+        "(tolerance %.3f m)\n",
+        std::sqrt(sum_squares / compared), max_error, compared, simulation.site.tolerance_m);
   }
   return survey.summary.usable() ? kExitOk : kExitNoConvergence;
 }
@@ -180,7 +182,9 @@ int main(int argc, char** argv) {
   solve->add_option("--site", solve_args.site, "Site TOML (docs/formats.md)")->required();
   solve->add_option("--out", solve_args.out, "Transponder table CSV to write")->required();
   solve->add_option("--trajectory", solve_args.trajectory, "Also write the antenna trajectory CSV");
-  solve->add_option("--objective", solve_args.objective, "range (robust, default) or seed (the paper's F)")
+  solve
+      ->add_option("--objective", solve_args.objective,
+                   "range (robust, default) or seed (the paper's F)")
       ->check(CLI::IsMember({"range", "seed"}));
   solve->add_option("--loss", solve_args.loss, "Robust loss of the range objective")
       ->check(CLI::IsMember({"cauchy", "huber", "none"}));
@@ -195,7 +199,8 @@ int main(int argc, char** argv) {
   simulate->add_option("--seed", sim_args.seed, "Random seed");
   simulate->add_option("--out", sim_args.out, "Directory for drive.csv, site.toml, truth*.csv")
       ->required();
-  simulate->add_option("--sigma", sim_args.sigma, "Range noise, metres")->check(CLI::Range(0.0, 1.0));
+  simulate->add_option("--sigma", sim_args.sigma, "Range noise, metres")
+      ->check(CLI::Range(0.0, 1.0));
   simulate->add_option("--multipath", sim_args.multipath, "Fraction of ranges in multipath bursts")
       ->check(CLI::Range(0.0, 0.5));
 

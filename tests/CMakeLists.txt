@@ -11,3 +11,15 @@ target_compile_definitions(lprcal_tests PRIVATE
 add_dependencies(lprcal_tests lprcal)
 # Acceptance runs solve whole simulated sites; allow them time on a loaded CI box.
 gtest_discover_tests(lprcal_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+# The checked-in .clang-format is the style; a file that drifts from it fails here.
+find_program(CLANG_FORMAT clang-format)
+if(CLANG_FORMAT)
+  file(GLOB_RECURSE LPRCAL_FORMATTED_SOURCES CONFIGURE_DEPENDS
+    ${PROJECT_SOURCE_DIR}/solver/*.cc ${PROJECT_SOURCE_DIR}/solver/*.h
+    ${PROJECT_SOURCE_DIR}/cli/*.cc ${PROJECT_SOURCE_DIR}/bench/*.cc
+    ${PROJECT_SOURCE_DIR}/tests/*.cc ${PROJECT_SOURCE_DIR}/tests/*.h)
+  add_test(NAME clang_format
+    COMMAND ${CLANG_FORMAT} --dry-run --Werror ${LPRCAL_FORMATTED_SOURCES}
+    WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+endif()

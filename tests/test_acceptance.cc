@@ -28,8 +28,7 @@ TEST_P(AcceptanceTest, EveryTransponderOkWithinTheBoundAndThreeCentimetres) {
   const Simulation simulation = simulate(options);
 
   const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
-  ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence)
-      << survey.summary.one_line();
+  ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence) << survey.summary.one_line();
   for (const TransponderResult& row : survey.transponders) {
     EXPECT_TRUE(row.status == TransponderStatus::kOk || row.status == TransponderStatus::kKnown)
         << "transponder " << row.id << " is " << to_string(row.status);

@@ -12,9 +12,9 @@
 #include <cerrno>
 #include <filesystem>
 #include <string>
+#include <system_error>
 #include <utility>
 #include <vector>
-#include <system_error>
 
 #include "lprcal/error.h"
 #include "lprcal/io.h"
@@ -158,9 +158,9 @@ void write_files_atomic(const std::vector<std::pair<std::string, std::string>>& 
       for (std::size_t j = i; j < tmps.size(); ++j) {
         ::unlink(tmps[j].c_str());
       }
-      throw std::system_error(error, std::generic_category(),
-                              "cannot write '" + files[i].first +
-                                  "' (renaming the temporary file over it)");
+      throw std::system_error(
+          error, std::generic_category(),
+          "cannot write '" + files[i].first + "' (renaming the temporary file over it)");
     }
   }
   for (const auto& file : files) {

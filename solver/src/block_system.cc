@@ -45,7 +45,9 @@ namespace {
 
 // Damping scale per coordinate. The magnitude, because Newton's Hessian can
 // have negative diagonal entries far from the minimum.
-double clamp_diagonal(double value) { return std::clamp(std::abs(value), 1e-6, 1e32); }
+double clamp_diagonal(double value) {
+  return std::clamp(std::abs(value), 1e-6, 1e32);
+}
 
 Mat2 damped(const Mat2& m, double lambda) {
   Mat2 out = m;
@@ -139,7 +141,9 @@ SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, Linear
 
 SchurSolver::~SchurSolver() = default;
 
-const char* SchurSolver::linear_solver_name() const { return reduced_->name(); }
+const char* SchurSolver::linear_solver_name() const {
+  return reduced_->name();
+}
 
 bool SchurSolver::reduce(const BlockSystem& system, double lambda) {
   const int p = problem_.num_transponders();
@@ -167,8 +171,7 @@ bool SchurSolver::reduce(const BlockSystem& system, double lambda) {
         // A position whose ranges do not fix it (lines of sight parallel): the
         // system is regularised for this block (at least 1e-8 damping plus
         // 1e-9 I), which the gain ratio of the caller then judges like any step.
-        if (!invert_spd(damped(system.bb[k], std::max(lambda, 1e-8)) +
-                            Mat2::Identity() * 1e-9,
+        if (!invert_spd(damped(system.bb[k], std::max(lambda, 1e-8)) + Mat2::Identity() * 1e-9,
                         &inverse)) {
           worker_ok[w] = 0;
           return;
@@ -286,8 +289,7 @@ bool SchurSolver::solve(const BlockSystem& system, double lambda, std::vector<Ve
   return true;
 }
 
-bool SchurSolver::transponder_covariance(const BlockSystem& system,
-                                         std::vector<Mat2>* covariance) {
+bool SchurSolver::transponder_covariance(const BlockSystem& system, std::vector<Mat2>* covariance) {
   const int p = problem_.num_transponders();
   if (!reduce(system, 0.0) || !reduced_->factorize(blocks_)) {
     return false;

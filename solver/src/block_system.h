@@ -68,10 +68,10 @@ class SchurSolver {
   const ActiveSet& active_;
   int threads_;
   int num_pairs_ = 0;
-  std::vector<int> pair_slot_;        // p*p, slot of (i, j) i <= j, -1 if never co-visible
+  std::vector<int> pair_slot_;  // p*p, slot of (i, j) i <= j, -1 if never co-visible
   std::vector<std::array<int, 2>> pair_of_slot_;
-  std::vector<Mat2> blocks_;          // reduced matrix blocks by slot
-  std::vector<Vec2> rhs_;             // reduced right-hand side
+  std::vector<Mat2> blocks_;            // reduced matrix blocks by slot
+  std::vector<Vec2> rhs_;               // reduced right-hand side
   std::vector<Mat2> position_inverse_;  // per cycle (C_k + lambda D)^-1
   std::unique_ptr<ReducedSystemSolver> reduced_;
 };

@@ -31,8 +31,8 @@ double model_decrease(const Problem& problem, const ActiveSet& active, const Blo
   return -(gd + 0.5 * dhd);
 }
 
-void apply_step(const ActiveSet& active, const std::vector<Vec2>& dT,
-                const std::vector<Vec2>& dB, State* state) {
+void apply_step(const ActiveSet& active, const std::vector<Vec2>& dT, const std::vector<Vec2>& dB,
+                State* state) {
   for (std::size_t t = 0; t < dT.size(); ++t) {
     state->transponder[t] += dT[t];
   }

@@ -60,8 +60,8 @@ LinearFix linear_multilateration(const std::vector<Anchor>& anchors) {
     const Vec2 d = anchors[j].point - line.centre;
     const double a = d.dot(u);
     const double b = d.dot(v);
-    const double rho2 = std::max(
-        anchors[j].range_m * anchors[j].range_m - anchors[j].dz * anchors[j].dz, 0.0);
+    const double rho2 =
+        std::max(anchors[j].range_m * anchors[j].range_m - anchors[j].dz * anchors[j].dz, 0.0);
     design(j, 0) = -2.0 * a;
     if (collinear) {
       design(j, 1) = 1.0;
@@ -231,7 +231,8 @@ LocatedPoint locate_point(const std::vector<Anchor>& anchors, const RobustLoss& 
       return;
     }
     const int score = consensus_score(anchors, fit.point, inlier_limit);
-    if (!located.ok || score > best_score || (score == best_score && fit.cost < located.best.cost)) {
+    if (!located.ok || score > best_score ||
+        (score == best_score && fit.cost < located.best.cost)) {
       located.best = fit;
       located.ok = true;
       best_score = score;
@@ -270,10 +271,10 @@ LocatedPoint locate_point(const std::vector<Anchor>& anchors, const RobustLoss& 
   }
   const Line line = principal_line(inliers);
   const PointFit other = fit_point(anchors, mirror(line, located.best.point), loss);
-  located.mirror_cost = other.point.allFinite() && (other.point - located.best.point).norm() >
-                                                       3.0 * loss.scale
-                            ? other.cost
-                            : std::numeric_limits<double>::infinity();
+  located.mirror_cost =
+      other.point.allFinite() && (other.point - located.best.point).norm() > 3.0 * loss.scale
+          ? other.cost
+          : std::numeric_limits<double>::infinity();
   return located;
 }
 

@@ -67,9 +67,9 @@ Problem build_problem(const Drive& drive, const Site& site) {
   }
   for (const TransponderSpec& spec : site.transponders) {
     if (ids.count(spec.id) == 0) {
-      throw InputError(site_name, spec.source_line, "transponder.id",
-                       "transponder " + std::to_string(spec.id) +
-                           " is not in the drive " + drive_name);
+      throw InputError(
+          site_name, spec.source_line, "transponder.id",
+          "transponder " + std::to_string(spec.id) + " is not in the drive " + drive_name);
     }
   }
 

@@ -26,7 +26,7 @@ struct Observation {
 struct Problem {
   // Transponders, dense index -> id; sorted by id.
   std::vector<int> transponder_ids;
-  std::vector<double> height_difference;  // h_i - H
+  std::vector<double> height_difference;   // h_i - H
   std::vector<std::array<bool, 2>> fixed;  // known x / y
   std::vector<Vec2> known;                 // values of the known coordinates
   // Cycles, dense index -> cycle number; sorted by cycle.
@@ -35,7 +35,7 @@ struct Problem {
   // Observations of cycle k are obs[cycle_begin[k] .. cycle_begin[k + 1]).
   std::vector<int> cycle_begin;
   std::vector<Observation> obs;
-  std::vector<int> obs_cycle;  // cycle index of each observation
+  std::vector<int> obs_cycle;        // cycle index of each observation
   std::vector<int> flagged_by_unit;  // per transponder: ranges with error_code != 0
 
   int num_transponders() const { return static_cast<int>(transponder_ids.size()); }

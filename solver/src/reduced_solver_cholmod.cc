@@ -17,8 +17,7 @@ namespace {
 
 class CholmodReducedSolver final : public ReducedSystemSolver {
  public:
-  CholmodReducedSolver(int dimension, const std::vector<std::array<int, 2>>& pair_of_slot)
-{
+  CholmodReducedSolver(int dimension, const std::vector<std::array<int, 2>>& pair_of_slot) {
     cholmod_start(&common_);
     common_.print = 0;
     common_.error_handler = nullptr;

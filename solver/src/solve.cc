@@ -5,14 +5,14 @@
 
 #include <algorithm>
 #include <chrono>
-#include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <numeric>
 
 #include "block_system.h"
 #include "levenberg_marquardt.h"
-#include "multilateration.h"
 #include "lprcal/error.h"
+#include "multilateration.h"
 #include "objectives.h"
 #include "problem.h"
 #include "start_values.h"
@@ -99,8 +99,8 @@ int reject_outliers(const Problem& problem, const State& state, double sigma, do
     }
     for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
       if ((*allowed)[o] != 0 && state.transponder_active[problem.obs[o].transponder] != 0) {
-        residuals.push_back(std::abs(
-            internal::predicted_range(problem, state, problem.obs[o], k) - problem.obs[o].range_m));
+        residuals.push_back(std::abs(internal::predicted_range(problem, state, problem.obs[o], k) -
+                                     problem.obs[o].range_m));
       }
     }
   }
@@ -295,12 +295,13 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
       screen();
     }
     report("residual test", 0.6);
-    summary.ranges_rejected = reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
+    summary.ranges_rejected =
+        reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
     // Multipath takes a few per cent of a transponder's ranges; losing a quarter
     // means the transponder itself is misplaced. Place it afresh and test again.
     constexpr double kMisplacedShare = 0.25;
-    if (internal::relocate_mostly_rejected(problem, allowed, kMisplacedShare, flip_scale,
-                                           &state) > 0) {
+    if (internal::relocate_mostly_rejected(problem, allowed, kMisplacedShare, flip_scale, &state) >
+        0) {
       std::fill(allowed.begin(), allowed.end(), 1);
       screen();
       summary.ranges_rejected =
@@ -369,9 +370,9 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
   for (int attempt = 0; attempt < kAttempts; ++attempt) {
     auto report = [&](const char* stage, double fraction) {
       if (progress) {
-        progress(attempt == 0 ? std::string(stage)
-                              : std::string(stage) + " (attempt " + std::to_string(attempt + 1) +
-                                    ")",
+        progress(attempt == 0
+                     ? std::string(stage)
+                     : std::string(stage) + " (attempt " + std::to_string(attempt + 1) + ")",
                  0.9 * fraction);
       }
     };

@@ -13,7 +13,6 @@
 
 namespace lprcal::internal {
 
-
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
@@ -162,8 +161,8 @@ std::vector<Block> candidate_blocks(const Problem& problem, const Visibility& vi
 // and a corner of two straight roads is one, so the five are fitted to all
 // ranges of the block by Gauss-Newton from a handful of starts instead.
 struct Factorisation {
-  Eigen::MatrixXd u;  // m x 2
-  Eigen::MatrixXd v;  // n x 2
+  Eigen::MatrixXd u;           // m x 2
+  Eigen::MatrixXd v;           // n x 2
   Eigen::MatrixXd horizontal;  // m x n horizontal ranges
 };
 
@@ -378,8 +377,8 @@ ActiveSet gauge_active_set(const Problem& problem, const State& state,
 }
 
 LmResult refine(const Problem& problem, const State& shape, const std::vector<char>& allowed,
-                const std::array<int, 2>& gauge, double loss_scale, int max_iterations,
-                int threads, State* state) {
+                const std::array<int, 2>& gauge, double loss_scale, int max_iterations, int threads,
+                State* state) {
   const ActiveSet active = gauge_active_set(problem, shape, allowed, gauge);
   SchurSolver solver(problem, active, LinearSolverType::kAutomatic, 600, threads);
   RangeObjective objective(problem, RobustLoss{Loss::kCauchy, loss_scale});
@@ -422,8 +421,8 @@ BlockSolution solve_block(const Problem& problem, const Visibility& visibility, 
     for (int o : visibility.by_cycle[k]) {
       const int t = problem.obs[o].transponder;
       if (state.transponder_active[t] != 0) {
-        anchors.push_back(Anchor{state.transponder[t], problem.obs[o].range_m,
-                                 problem.height_difference[t]});
+        anchors.push_back(
+            Anchor{state.transponder[t], problem.obs[o].range_m, problem.height_difference[t]});
       }
     }
     const PointFit current = fit_point(anchors, state.position[k], loss);
@@ -444,8 +443,8 @@ BlockSolution solve_block(const Problem& problem, const Visibility& visibility, 
     positions.push_back(Anchor{state.position[k], 0.0, 0.0});
     for (int o : visibility.by_cycle[k]) {
       if (state.transponder_active[problem.obs[o].transponder] != 0) {
-        residuals.push_back(std::abs(predicted_range(problem, state, problem.obs[o], k) -
-                                     problem.obs[o].range_m));
+        residuals.push_back(
+            std::abs(predicted_range(problem, state, problem.obs[o], k) - problem.obs[o].range_m));
       }
     }
   }
@@ -456,9 +455,8 @@ BlockSolution solve_block(const Problem& problem, const Visibility& visibility, 
   // Most of the block's ranges must fit, not just half: a wrong local minimum
   // can fit half of them well.
   std::sort(residuals.begin(), residuals.end());
-  const double residual =
-      residuals.empty() ? std::numeric_limits<double>::infinity()
-                        : residuals[residuals.size() * 3 / 4];
+  const double residual = residuals.empty() ? std::numeric_limits<double>::infinity()
+                                            : residuals[residuals.size() * 3 / 4];
   solution.residual_p75 = residual;
   const Line path = principal_line(positions);
   const Line layout = principal_line(transponders);
@@ -473,7 +471,9 @@ BlockSolution solve_block(const Problem& problem, const Visibility& visibility, 
 struct BlockCache {
   std::vector<BlockSolution> good;
 };
-void BlockCacheDeleter::operator()(BlockCache* cache) const { delete cache; }
+void BlockCacheDeleter::operator()(BlockCache* cache) const {
+  delete cache;
+}
 
 namespace {
 
@@ -802,7 +802,7 @@ class Grower {
       std::vector<Anchor> all = anchors;
       for (std::size_t u = 0; u < undecided.size(); ++u) {
         all.push_back(((combination >> u) & 1) != 0 ? undecided[u].mirrored
-                                                   : undecided[u].as_located);
+                                                    : undecided[u].as_located);
       }
       // Ranges enter the fit with unit weight, so the prior is weighted by
       // (range sigma / prior sigma)^2: it holds only what the ranges leave free.
@@ -1116,7 +1116,7 @@ class Grower {
   std::vector<char> position_firm_;  // located from two settled transponders or more
   std::vector<int> soft_run_;        // soft positions in a row up to this one
   static constexpr int kMaxSoftRun = 40;
-  std::vector<Line> side_line_;  // the line each undecided transponder was seen from
+  std::vector<Line> side_line_;         // the line each undecided transponder was seen from
   std::vector<double> votes_mirrored_;  // evidence from positions off that line
   std::vector<double> votes_as_located_;
   std::vector<int> anchors_at_check_;
@@ -1156,8 +1156,8 @@ int flip_mirrored_transponders(const Problem& problem, const std::vector<char>& 
   return flipped;
 }
 
-int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& allowed,
-                             double share, double loss_scale_m, State* state) {
+int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& allowed, double share,
+                             double loss_scale_m, State* state) {
   const RobustLoss loss{Loss::kCauchy, loss_scale_m};
   const Visibility all = build_visibility(problem, {});
   int moved = 0;
@@ -1305,8 +1305,7 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state) {
 }
 
 StartResult compute_start_values(const Problem& problem, const std::vector<char>& obs_allowed,
-                                 const StartOptions& options, State* state,
-                                 BlockCachePtr* cache) {
+                                 const StartOptions& options, State* state, BlockCachePtr* cache) {
   state->resize(problem);
   Grower grower(problem, obs_allowed, options, state);
   StartResult result = grower.run(options.attempt, cache);
@@ -1322,8 +1321,10 @@ StartResult compute_start_values(const Problem& problem, const std::vector<char>
       }
     }
     result.ok = false;
-    result.message = "the drive does not locate enough of the transponders with known "
-                     "coordinates to fix the frame (not located: " + missing + ")";
+    result.message =
+        "the drive does not locate enough of the transponders with known "
+        "coordinates to fix the frame (not located: " +
+        missing + ")";
   }
   return result;
 }

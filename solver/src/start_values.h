@@ -36,8 +36,8 @@ using BlockCachePtr = std::unique_ptr<BlockCache, BlockCacheDeleter>;
 // each is located afresh from all located positions that see it (mirror
 // image included) and moved there if that fits its ranges better. Returns the
 // number moved.
-int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& allowed,
-                             double share, double loss_scale_m, State* state);
+int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& allowed, double share,
+                             double loss_scale_m, State* state);
 
 // Rigid motion, optionally mirrored, that best maps `state` onto the known
 // coordinates; applied to the state. Reports the rms misfit of the known

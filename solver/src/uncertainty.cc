@@ -57,7 +57,8 @@ void fill_results(const Problem& problem, const Site& site, const State& state,
       const int t = problem.obs[o].transponder;
       const bool active = state.position_active[k] != 0 && state.transponder_active[t] != 0;
       if (active && allowed[o] != 0) {
-        const double e = predicted_range(problem, state, problem.obs[o], k) - problem.obs[o].range_m;
+        const double e =
+            predicted_range(problem, state, problem.obs[o], k) - problem.obs[o].range_m;
         ++used[t];
         sum_squares[t] += e * e;
         total_squares += e * e;
@@ -94,8 +95,7 @@ void fill_results(const Problem& problem, const Site& site, const State& state,
     covariance_ok = solver.transponder_covariance(system, &covariance);
   }
   const int redundancy = total_used - unknowns;
-  const double sigma0_squared =
-      redundancy > 0 ? total_squares / redundancy : sigma * sigma;
+  const double sigma0_squared = redundancy > 0 ? total_squares / redundancy : sigma * sigma;
   summary.variance_factor = sigma0_squared / (sigma * sigma);
   // Never claim better than the stated range noise; scale up when the residuals say worse.
   const double variance = sigma * sigma * std::max(1.0, summary.variance_factor);

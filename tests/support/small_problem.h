@@ -116,7 +116,7 @@ inline TestProblem make_problem(const ProblemSpec& spec) {
 // `state` with every coordinate moved by N(0, sigma^2); known coordinates stay put when
 // `keep_known`, as they do in a solve that holds them.
 inline State perturbed(const Problem& problem, const State& state, double sigma, bool keep_known,
-                std::uint64_t seed) {
+                       std::uint64_t seed) {
   Rng rng(seed);
   State out = state;
   for (int t = 0; t < problem.num_transponders(); ++t) {

@@ -16,7 +16,7 @@ struct RangeMeasurement {
   std::int64_t cycle = 0;  // measurement cycle: one antenna position per cycle
   double time_s = kNotGiven;
   double level_db = kNotGiven;
-  int error_code = 0;  // non-zero: the unit itself rejected this range
+  int error_code = 0;   // non-zero: the unit itself rejected this range
   int source_line = 0;  // line in the drive file, for messages and reports
 };
 
