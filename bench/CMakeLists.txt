@@ -2,7 +2,10 @@
 # refinement alone, so they use the solver's internals from solver/src.
 find_package(benchmark REQUIRED)
 
-add_executable(lprcal_bench ${CMAKE_CURRENT_SOURCE_DIR}/bench_solver.cc)
-target_include_directories(lprcal_bench PRIVATE ${PROJECT_SOURCE_DIR}/solver/src)
+# The truth helpers of the tests (true state, errors against the truth) serve here too.
+add_executable(lprcal_bench ${CMAKE_CURRENT_SOURCE_DIR}/bench_solver.cc
+  ${PROJECT_SOURCE_DIR}/tests/support/test_support.cc)
+target_include_directories(lprcal_bench PRIVATE ${PROJECT_SOURCE_DIR}/solver/src
+  ${PROJECT_SOURCE_DIR}/tests)
 target_link_libraries(lprcal_bench PRIVATE
   lprcal_solver lprcal_cholmod benchmark::benchmark Threads::Threads)

@@ -27,6 +27,7 @@
 #include "lprcal/survey.h"
 #include "objectives.h"
 #include "problem.h"
+#include "support/test_support.h"
 
 namespace lprcal {
 namespace {
@@ -106,21 +107,8 @@ Oracle make_oracle(const Simulation& simulation) {
   Oracle oracle;
   oracle.problem = internal::build_problem(simulation.drive, simulation.site);
   const Problem& problem = oracle.problem;
-  oracle.truth.resize(problem);
-  std::map<long long, Vec2> transponders;
-  for (const TruePosition& t : simulation.truth) {
-    transponders[t.key] = Vec2(t.x_m, t.y_m);
-  }
-  std::map<long long, Vec2> positions;
-  for (const TruePosition& b : simulation.truth_trajectory) {
-    positions[b.key] = Vec2(b.x_m, b.y_m);
-  }
-  for (int t = 0; t < problem.num_transponders(); ++t) {
-    oracle.truth.transponder[t] = transponders.at(problem.transponder_ids[t]);
-    oracle.truth.transponder_active[t] = 1;
-  }
+  oracle.truth = testing::true_state(problem, simulation);
   for (int k = 0; k < problem.num_cycles(); ++k) {
-    oracle.truth.position[k] = positions.at(problem.cycle_ids[k]);
     // Fewer than three ranges leave a position (nearly) undetermined.
     oracle.truth.position_active[k] = problem.cycle_begin[k + 1] - problem.cycle_begin[k] >= 3;
   }

@@ -9,9 +9,8 @@
 
 namespace lprcal::testing {
 
-CramerRaoBound cramer_rao_bound(const Simulation& simulation) {
+internal::State true_state(const internal::Problem& problem, const Simulation& simulation) {
   using internal::Vec2;
-  const internal::Problem problem = internal::build_problem(simulation.drive, simulation.site);
   internal::State truth;
   truth.resize(problem);
   std::map<long long, Vec2> transponders;
@@ -30,6 +29,12 @@ CramerRaoBound cramer_rao_bound(const Simulation& simulation) {
     truth.position[k] = positions.at(problem.cycle_ids[k]);
     truth.position_active[k] = 1;
   }
+  return truth;
+}
+
+CramerRaoBound cramer_rao_bound(const Simulation& simulation) {
+  const internal::Problem problem = internal::build_problem(simulation.drive, simulation.site);
+  const internal::State truth = true_state(problem, simulation);
   const double sigma = simulation.site.range_sigma_m;
   std::vector<char> clean(problem.num_obs(), 0);
   for (int k = 0; k < problem.num_cycles(); ++k) {

@@ -6,8 +6,12 @@
 
 #include "lprcal/simulate.h"
 #include "lprcal/survey.h"
+#include "problem.h"
 
 namespace lprcal::testing {
+
+// The simulated truth as a solver state: every transponder and every cycle active.
+internal::State true_state(const internal::Problem& problem, const Simulation& simulation);
 
 struct CramerRaoBound {
   // sqrt(mean over the transponders with a free coordinate of trace(C_i)):
