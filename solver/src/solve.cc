@@ -244,7 +244,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
   const internal::StartResult start =
       internal::compute_start_values(problem, allowed, start_options, &state, cache);
   summary.start_seconds = seconds_since(started);
-  result.start_exhausted = !start.ok && attempt > 0 && start.seed_block_transponders == 0;
+  result.start_exhausted = start.no_further_seed;
 
   const double frame_limit = 3.0 * site.tolerance_m;
   // Ambiguous when the other handedness fits the known values about as well as

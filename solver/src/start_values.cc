@@ -547,12 +547,13 @@ class Grower {
     }
     if (seed == good.size()) {
       result.message = "no further seed block to start from";
+      result.no_further_seed = true;
       return result;
     }
     std::rotate(good.begin(), good.begin() + static_cast<std::ptrdiff_t>(seed),
                 good.begin() + static_cast<std::ptrdiff_t>(seed) + 1);
-    result.seed_block_transponders = join_blocks(good);
-    result.seed_block_cycles = static_cast<int>(good.size());
+    result.joined_transponders = join_blocks(good);
+    result.good_blocks = static_cast<int>(good.size());
     std::vector<int> located;
     for (int t = 0; t < problem_.num_transponders(); ++t) {
       if (state_.transponder_active[t] != 0) {

@@ -52,9 +52,10 @@ struct StartResult {
   std::string message;
   int transponders_located = 0;
   int cycles_located = 0;
-  Alignment alignment;  // misfit of the known coordinates after alignment
-  int seed_block_transponders = 0;
-  int seed_block_cycles = 0;
+  Alignment alignment;           // misfit of the known coordinates after alignment
+  int good_blocks = 0;           // blocks solved and accepted
+  int joined_transponders = 0;   // placed by joining blocks, before the growth
+  bool no_further_seed = false;  // the attempt asked for has no seed block left
 };
 
 StartResult compute_start_values(const Problem& problem, const std::vector<char>& obs_allowed,
