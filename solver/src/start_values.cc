@@ -1194,6 +1194,42 @@ int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& al
   return moved;
 }
 
+int relocate_mostly_rejected_positions(const Problem& problem, std::vector<char>* allowed,
+                                       double share, double loss_scale_m, State* state) {
+  const RobustLoss loss{Loss::kCauchy, loss_scale_m};
+  const double limit = 3.0 * loss_scale_m;
+  int moved = 0;
+  std::vector<Anchor> anchors;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (state->position_active[k] == 0) {
+      continue;
+    }
+    anchors.clear();
+    int rejected = 0;
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      const int t = problem.obs[o].transponder;
+      if (state->transponder_active[t] != 0) {
+        anchors.push_back(
+            Anchor{state->transponder[t], problem.obs[o].range_m, problem.height_difference[t]});
+        rejected += (*allowed)[o] == 0 ? 1 : 0;
+      }
+    }
+    if (anchors.size() < 3 || rejected <= share * static_cast<double>(anchors.size())) {
+      continue;
+    }
+    const LocatedPoint located = locate_point(anchors, loss);
+    if (located.ok && consensus_score(anchors, located.best.point, limit) >
+                          consensus_score(anchors, state->position[k], limit)) {
+      state->position[k] = located.best.point;
+      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+        (*allowed)[o] = 1;
+      }
+      ++moved;
+    }
+  }
+  return moved;
+}
+
 Alignment align_to_known_coordinates(const Problem& problem, State* state) {
   struct Known {
     Vec2 point;

@@ -39,6 +39,12 @@ using BlockCachePtr = std::unique_ptr<BlockCache, BlockCacheDeleter>;
 int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& allowed, double share,
                              double loss_scale_m, State* state);
 
+// The same for positions: a cycle that lost more than `share` of its ranges is
+// located afresh from all of them and moved where more of them agree; the
+// ranges of a moved cycle are allowed again (the caller re-tests them).
+int relocate_mostly_rejected_positions(const Problem& problem, std::vector<char>* allowed,
+                                       double share, double loss_scale_m, State* state);
+
 // Rigid motion, optionally mirrored, that best maps `state` onto the known
 // coordinates; applied to the state. Reports the rms misfit of the known
 // values, and that of the best motion with the other handedness: if both fit,

@@ -158,11 +158,29 @@ void fill_results(const Problem& problem, const Site& site, const State& state,
   }
 
   survey->trajectory.clear();
+  // A position is reported where its own ranges fix it: lines of sight that
+  // nearly coincide (three transponders almost on a line through it) leave
+  // it, or its mirror image, metres off while fitting every range.
+  constexpr double kMaxPositionSigma = 0.5;  // metres, weakest direction
   for (int k = 0; k < problem.num_cycles(); ++k) {
     PositionResult position;
     position.cycle = problem.cycle_ids[k];
     position.time_s = problem.cycle_time[k];
     position.located = state.position_active[k] != 0;
+    if (position.located) {
+      Mat2 information = Mat2::Zero();
+      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+        const int t = problem.obs[o].transponder;
+        if (allowed[o] != 0 && state.transponder_active[t] != 0) {
+          const Vec2 d = state.transponder[t] - state.position[k];
+          const double range = predicted_range(problem, state, problem.obs[o], k);
+          const Vec2 u = d / std::max(range, 1e-9);
+          information += u * u.transpose();
+        }
+      }
+      const double weakest = Eigen::SelfAdjointEigenSolver<Mat2>(information).eigenvalues()(0);
+      position.located = weakest > 0.0 && sigma / std::sqrt(weakest) <= kMaxPositionSigma;
+    }
     if (position.located) {
       position.x_m = state.position[k].x();
       position.y_m = state.position[k].y();
