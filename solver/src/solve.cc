@@ -307,9 +307,9 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
       summary.ranges_rejected =
           reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
     }
-    // A cycle that lost a third of its ranges sits in a wrong local minimum
+    // A cycle that lost a quarter of its ranges sits in a wrong local minimum
     // that its remaining ranges happen to fit; place it by consensus.
-    constexpr double kMisplacedCycleShare = 1.0 / 3.0;
+    constexpr double kMisplacedCycleShare = 0.25;
     if (internal::relocate_mostly_rejected_positions(problem, &allowed, kMisplacedCycleShare,
                                                      flip_scale, &state) > 0) {
       screen();

@@ -13,6 +13,66 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 }
 
+void drop_short_track_pieces(std::vector<PositionResult>* trajectory) {
+  // The vehicle moves a bounded distance per cycle; a position that jumps
+  // far from the last one starts a new piece of track. A mirror solution
+  // (transponders of one wall, all on a line) fits its ranges as well as the
+  // truth, but no continuous drive leads into it and out again: the pieces
+  // it forms are short. Only pieces of kMinPieceCycles or more are reported.
+  constexpr int kMinPieceCycles = 10;
+  std::vector<double> steps;
+  int previous = -1;
+  for (int k = 0; k < static_cast<int>(trajectory->size()); ++k) {
+    const PositionResult& p = (*trajectory)[k];
+    if (!p.located) {
+      continue;
+    }
+    if (previous >= 0 && k == previous + 1) {
+      const PositionResult& q = (*trajectory)[previous];
+      steps.push_back(std::hypot(p.x_m - q.x_m, p.y_m - q.y_m));
+    }
+    previous = k;
+  }
+  if (steps.size() < 2 * kMinPieceCycles) {
+    return;
+  }
+  std::nth_element(steps.begin(), steps.begin() + steps.size() / 2, steps.end());
+  const double typical_step = std::max(steps[steps.size() / 2], 0.01);
+  std::vector<int> piece_start;
+  std::vector<int> piece_of(trajectory->size(), -1);
+  previous = -1;
+  for (int k = 0; k < static_cast<int>(trajectory->size()); ++k) {
+    const PositionResult& p = (*trajectory)[k];
+    if (!p.located) {
+      continue;
+    }
+    bool jump = previous < 0;
+    if (!jump) {
+      const PositionResult& q = (*trajectory)[previous];
+      const double allowed = 1.0 + 5.0 * typical_step * (k - previous);
+      jump = std::hypot(p.x_m - q.x_m, p.y_m - q.y_m) > allowed;
+    }
+    if (jump) {
+      piece_start.push_back(k);
+    }
+    piece_of[k] = static_cast<int>(piece_start.size()) - 1;
+    previous = k;
+  }
+  std::vector<int> piece_size(piece_start.size(), 0);
+  for (int piece : piece_of) {
+    if (piece >= 0) {
+      ++piece_size[piece];
+    }
+  }
+  for (std::size_t k = 0; k < trajectory->size(); ++k) {
+    if (piece_of[k] >= 0 && piece_size[piece_of[k]] < kMinPieceCycles) {
+      PositionResult& p = (*trajectory)[k];
+      p.located = false;
+      p.x_m = p.y_m = kNotGiven;
+    }
+  }
+}
+
 double error_radius(const Mat2& covariance, double probability) {
   Eigen::SelfAdjointEigenSolver<Mat2> eigen(covariance);
   const double l1 = std::max(eigen.eigenvalues()(0), 0.0);
@@ -184,9 +244,13 @@ void fill_results(const Problem& problem, const Site& site, const State& state,
     if (position.located) {
       position.x_m = state.position[k].x();
       position.y_m = state.position[k].y();
-      ++summary.cycles_located;
     }
     survey->trajectory.push_back(position);
+  }
+  drop_short_track_pieces(&survey->trajectory);
+  summary.cycles_located = 0;
+  for (const PositionResult& position : survey->trajectory) {
+    summary.cycles_located += position.located ? 1 : 0;
   }
 }
 

@@ -16,6 +16,10 @@ namespace lprcal::internal {
 // the 2-D Gaussian (not the 1-sigma ellipse), found by bisection.
 double error_radius(const Mat2& covariance, double probability);
 
+// Marks as not located the positions of track pieces shorter than ten cycles,
+// a piece ending wherever the position jumps further than the vehicle moves.
+void drop_short_track_pieces(std::vector<PositionResult>* trajectory);
+
 void fill_results(const Problem& problem, const Site& site, const State& state,
                   const std::vector<char>& allowed, const SolveOptions& options, Survey* survey);
 
