@@ -97,6 +97,9 @@ std::string Summary::one_line() const {
                 residual_rms_m, total_seconds, start_seconds, transponders_ok, transponders_poor,
                 transponders_unobservable, transponders_known, ranges_used, ranges_rejected);
   std::string line = buffer;
+  if (attempts > 1) {
+    line += "; " + std::to_string(attempts) + " start attempts";
+  }
   if (termination != TerminationType::kConvergence && !message.empty()) {
     line += " (" + message + ")";
   }
