@@ -65,6 +65,13 @@ Problem build_problem(const Drive& drive, const Site& site) {
   if (drive.ranges.empty()) {
     throw InputError(drive_name, 0, "", "drive has no ranges");
   }
+  // The start values pack four transponder indices into one 64-bit key.
+  constexpr std::size_t kMaxTransponders = 65535;
+  if (ids.size() > kMaxTransponders) {
+    throw InputError(drive_name, 0, "transponder",
+                     std::to_string(ids.size()) + " distinct transponders; at most " +
+                         std::to_string(kMaxTransponders) + " in one drive");
+  }
   for (const TransponderSpec& spec : site.transponders) {
     if (ids.count(spec.id) == 0) {
       throw InputError(
