@@ -8,6 +8,49 @@
 
 namespace lprcal::internal {
 
+namespace {
+
+Anchor transponder_anchor(const Problem& problem, const State& state, int o) {
+  const int t = problem.obs[o].transponder;
+  return Anchor{state.transponder[t], problem.obs[o].range_m, problem.height_difference[t]};
+}
+
+}  // namespace
+
+std::vector<Anchor> anchors_from_transponders(const Problem& problem, const State& state, int k) {
+  std::vector<Anchor> anchors;
+  for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+    if (state.transponder_active[problem.obs[o].transponder] != 0) {
+      anchors.push_back(transponder_anchor(problem, state, o));
+    }
+  }
+  return anchors;
+}
+
+std::vector<Anchor> anchors_from_transponders(const Problem& problem, const State& state,
+                                              const std::vector<int>& observations) {
+  std::vector<Anchor> anchors;
+  for (int o : observations) {
+    if (state.transponder_active[problem.obs[o].transponder] != 0) {
+      anchors.push_back(transponder_anchor(problem, state, o));
+    }
+  }
+  return anchors;
+}
+
+std::vector<Anchor> anchors_from_positions(const Problem& problem, const State& state,
+                                           const std::vector<int>& observations) {
+  std::vector<Anchor> anchors;
+  for (int o : observations) {
+    const int k = problem.obs_cycle[o];
+    if (state.position_active[k] != 0) {
+      anchors.push_back(Anchor{state.position[k], problem.obs[o].range_m,
+                               problem.height_difference[problem.obs[o].transponder]});
+    }
+  }
+  return anchors;
+}
+
 Line principal_line(const std::vector<Anchor>& anchors) {
   Line line;
   if (anchors.empty()) {

@@ -15,6 +15,16 @@ struct Anchor {
   double dz = 0.0;       // height difference between the point and the anchor
 };
 
+// Anchors for placing a position: the active transponders among the
+// observations of cycle k (all of them, or those listed).
+std::vector<Anchor> anchors_from_transponders(const Problem& problem, const State& state, int k);
+std::vector<Anchor> anchors_from_transponders(const Problem& problem, const State& state,
+                                              const std::vector<int>& observations);
+// Anchors for placing a transponder: the active positions among the listed
+// observations of it.
+std::vector<Anchor> anchors_from_positions(const Problem& problem, const State& state,
+                                           const std::vector<int>& observations);
+
 struct Line {
   Vec2 centre = Vec2::Zero();
   Vec2 direction = Vec2::UnitX();

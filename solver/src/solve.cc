@@ -177,17 +177,9 @@ double unexplained_cycle_share(const Problem& problem, const State& state, doubl
   const internal::RobustLoss loss{Loss::kCauchy, limit};
   int eligible = 0;
   int unexplained = 0;
-  std::vector<internal::Anchor> anchors;
-  std::vector<double> residuals;
   for (int k = 0; k < problem.num_cycles(); ++k) {
-    anchors.clear();
-    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      const int t = problem.obs[o].transponder;
-      if (state.transponder_active[t] != 0) {
-        anchors.push_back(internal::Anchor{state.transponder[t], problem.obs[o].range_m,
-                                           problem.height_difference[t]});
-      }
-    }
+    const std::vector<internal::Anchor> anchors =
+        internal::anchors_from_transponders(problem, state, k);
     if (anchors.size() < 3) {
       continue;
     }

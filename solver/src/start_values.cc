@@ -417,14 +417,8 @@ BlockSolution solve_block(const Problem& problem, const Visibility& visibility, 
   const RobustLoss loss{Loss::kCauchy, loss_scale};
   int relocated = 0;
   for (int k : block.cycles) {
-    std::vector<Anchor> anchors;
-    for (int o : visibility.by_cycle[k]) {
-      const int t = problem.obs[o].transponder;
-      if (state.transponder_active[t] != 0) {
-        anchors.push_back(
-            Anchor{state.transponder[t], problem.obs[o].range_m, problem.height_difference[t]});
-      }
-    }
+    const std::vector<Anchor> anchors =
+        anchors_from_transponders(problem, state, visibility.by_cycle[k]);
     const PointFit current = fit_point(anchors, state.position[k], loss);
     if (current.median_abs_residual > 3.0 * loss_scale) {
       const LocatedPoint located = locate_point(anchors, loss);
@@ -1048,14 +1042,8 @@ class Grower {
         side_uncertain_[t] = 0;
       }
       for (int k = 0; k < problem_.num_cycles(); ++k) {
-        std::vector<Anchor> anchors;
-        for (int o : visibility_.by_cycle[k]) {
-          const int t = problem_.obs[o].transponder;
-          if (state_.transponder_active[t] != 0) {
-            anchors.push_back(Anchor{state_.transponder[t], problem_.obs[o].range_m,
-                                     problem_.height_difference[t]});
-          }
-        }
+        const std::vector<Anchor> anchors =
+            anchors_from_transponders(problem_, state_, visibility_.by_cycle[k]);
         if (anchors.size() < 3) {
           continue;
         }
@@ -1134,14 +1122,8 @@ int flip_mirrored_transponders(const Problem& problem, const std::vector<char>& 
     if (state->transponder_active[t] == 0 || problem.fixed[t][0] || problem.fixed[t][1]) {
       continue;
     }
-    std::vector<Anchor> anchors;
-    for (int o : visibility.by_transponder[t]) {
-      const int k = problem.obs_cycle[o];
-      if (state->position_active[k] != 0) {
-        anchors.push_back(
-            Anchor{state->position[k], problem.obs[o].range_m, problem.height_difference[t]});
-      }
-    }
+    const std::vector<Anchor> anchors =
+        anchors_from_positions(problem, *state, visibility.by_transponder[t]);
     if (anchors.size() < 3) {
       continue;
     }
@@ -1166,16 +1148,11 @@ int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& al
     if (state->transponder_active[t] == 0 || problem.fixed[t][0] || problem.fixed[t][1]) {
       continue;
     }
-    std::vector<Anchor> anchors;
+    const std::vector<Anchor> anchors =
+        anchors_from_positions(problem, *state, all.by_transponder[t]);
     int rejected = 0;
     for (int o : all.by_transponder[t]) {
-      const int k = problem.obs_cycle[o];
-      if (state->position_active[k] == 0) {
-        continue;
-      }
-      anchors.push_back(
-          Anchor{state->position[k], problem.obs[o].range_m, problem.height_difference[t]});
-      rejected += allowed[o] == 0 ? 1 : 0;
+      rejected += state->position_active[problem.obs_cycle[o]] != 0 && allowed[o] == 0;
     }
     if (anchors.size() < 6 || rejected <= share * static_cast<double>(anchors.size())) {
       continue;
@@ -1199,20 +1176,14 @@ int relocate_mostly_rejected_positions(const Problem& problem, std::vector<char>
   const RobustLoss loss{Loss::kCauchy, loss_scale_m};
   const double limit = 3.0 * loss_scale_m;
   int moved = 0;
-  std::vector<Anchor> anchors;
   for (int k = 0; k < problem.num_cycles(); ++k) {
     if (state->position_active[k] == 0) {
       continue;
     }
-    anchors.clear();
+    const std::vector<Anchor> anchors = anchors_from_transponders(problem, *state, k);
     int rejected = 0;
     for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      const int t = problem.obs[o].transponder;
-      if (state->transponder_active[t] != 0) {
-        anchors.push_back(
-            Anchor{state->transponder[t], problem.obs[o].range_m, problem.height_difference[t]});
-        rejected += (*allowed)[o] == 0 ? 1 : 0;
-      }
+      rejected += state->transponder_active[problem.obs[o].transponder] != 0 && (*allowed)[o] == 0;
     }
     if (anchors.size() < 3 || rejected <= share * static_cast<double>(anchors.size())) {
       continue;
