@@ -28,6 +28,7 @@ target_include_directories(lprcal_cholmod SYSTEM INTERFACE ${CHOLMOD_INCLUDE_DIR
 target_link_libraries(lprcal_cholmod INTERFACE ${CHOLMOD_LIBRARY})
 
 add_subdirectory(solver)
+add_subdirectory(drivers)
 add_subdirectory(cli)
 
 if(LPRCAL_BUILD_TESTS)

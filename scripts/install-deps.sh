@@ -9,7 +9,11 @@ packages=(
   libeigen3-dev libsuitesparse-dev
   libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  libmodbus-dev
   clang-format
+  # tests/vm/can-vm.sh: SocketCAN tests in a qemu VM (its kernel comes via apt-get download)
+  qemu-system-x86 busybox-static cpio xz-utils
+  can-utils
 )
 
 missing=()

@@ -12,14 +12,28 @@ add_dependencies(lprcal_tests lprcal)
 # Acceptance runs solve whole simulated sites; allow them time on a loaded CI box.
 gtest_discover_tests(lprcal_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
+# SocketCAN needs a kernel with CAN; this one may have none, so the probe runs
+# in a throw-away qemu VM on a real vcan0 (tests/vm/README.md). The script
+# exits 77 (skipped) where no VM can be had, and fails instead when CI=true.
+add_executable(can_probe ${CMAKE_CURRENT_SOURCE_DIR}/vm/can_probe.cc)
+add_test(NAME can_vm_probe
+  COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/vm/can-vm.sh -- $<TARGET_FILE:can_probe>)
+set_tests_properties(can_vm_probe PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 400)
+
 # The checked-in .clang-format is the style; a file that drifts from it fails here.
 find_program(CLANG_FORMAT clang-format)
 if(CLANG_FORMAT)
   file(GLOB_RECURSE LPRCAL_FORMATTED_SOURCES CONFIGURE_DEPENDS
     ${PROJECT_SOURCE_DIR}/solver/*.cc ${PROJECT_SOURCE_DIR}/solver/*.h
     ${PROJECT_SOURCE_DIR}/cli/*.cc ${PROJECT_SOURCE_DIR}/bench/*.cc
+    ${PROJECT_SOURCE_DIR}/drivers/*.cc ${PROJECT_SOURCE_DIR}/drivers/*.h
     ${PROJECT_SOURCE_DIR}/tests/*.cc ${PROJECT_SOURCE_DIR}/tests/*.h)
   add_test(NAME clang_format
     COMMAND ${CLANG_FORMAT} --dry-run --Werror ${LPRCAL_FORMATTED_SOURCES}
     WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 endif()
+
+# Driver and virtual-unit tests on this machine's kernel (Modbus, codecs, candump).
+add_subdirectory(drivers)
+# SocketCAN tests: a real vcan bus, inside the throw-away VM of tests/vm.
+add_subdirectory(can)
