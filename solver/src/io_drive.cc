@@ -1,5 +1,5 @@
-// Readers of the CSV formats of docs/formats.md: the drive and the truth
-// files. Both share one strict CSV dialect, so its reader lives here once:
+// Readers of the CSV formats of docs/formats.md: the drive, the truth files
+// and the transponder table. Both share one strict CSV dialect, so its reader lives here once:
 // comment and blank lines skipped, CRLF accepted, fields trimmed, numbers
 // parsed with std::from_chars so that "12abc" or "0x1f" never pass as numbers.
 
@@ -18,6 +18,7 @@
 #include "lprcal/drive.h"
 #include "lprcal/error.h"
 #include "lprcal/io.h"
+#include "lprcal/survey.h"
 
 namespace lprcal {
 namespace {
@@ -262,6 +263,14 @@ const std::string kLevel = "level_db";
 const std::string kErrorCode = "error_code";
 const std::string kX = "x_m";
 const std::string kY = "y_m";
+const std::string kZ = "z_m";
+const std::string kSigmaX = "sigma_x_m";
+const std::string kSigmaY = "sigma_y_m";
+const std::string kRadius = "error_radius95_m";
+const std::string kUsed = "ranges_used";
+const std::string kRejected = "ranges_rejected";
+const std::string kRms = "rms_residual_m";
+const std::string kStatus = "status";
 
 }  // namespace
 
@@ -384,6 +393,88 @@ std::vector<TruePosition> read_truth_csv(const std::string& path) {
     throw InputError(path, 0, "", "file has no positions");
   }
   return positions;
+}
+
+std::vector<TransponderResult> parse_table_csv(const std::string& text,
+                                               const std::string& source_name) {
+  CsvLines lines(text);
+  CsvLine line;
+  if (!lines.next(&line)) {
+    throw InputError(source_name, 0, "", "table has no transponders");
+  }
+  const CsvHeader header(source_name, line);
+  const std::size_t id_column = header.require(source_name, kTransponder);
+  const std::size_t x_column = header.require(source_name, kX);
+  const std::size_t y_column = header.require(source_name, kY);
+  const std::optional<std::size_t> status_column = header.index_of(kStatus);
+  const std::optional<std::size_t> used_column = header.index_of(kUsed);
+  const std::optional<std::size_t> rejected_column = header.index_of(kRejected);
+  struct OptionalReal {
+    const std::string& name;
+    double TransponderResult::*member;
+  };
+  const OptionalReal reals[] = {{kZ, &TransponderResult::z_m},
+                                {kSigmaX, &TransponderResult::sigma_x_m},
+                                {kSigmaY, &TransponderResult::sigma_y_m},
+                                {kRadius, &TransponderResult::error_radius95_m},
+                                {kRms, &TransponderResult::rms_residual_m}};
+
+  std::vector<TransponderResult> rows;
+  std::unordered_map<int, int> first_line;
+  CsvRow row(source_name, header);
+  while (lines.next(&line)) {
+    row.assign(line);
+    TransponderResult t;
+    t.id = static_cast<int>(row.integer(id_column, kTransponder, 0, kMaxId));
+    t.x_m = row.finite_or_not_given(x_column, kX);
+    t.y_m = row.finite_or_not_given(y_column, kY);
+    if (std::isnan(t.x_m) != std::isnan(t.y_m)) {
+      row.fail(std::isnan(t.x_m) ? kX : kY, "missing value (x_m and y_m are given together)");
+    }
+    for (const OptionalReal& real : reals) {
+      if (const std::optional<std::size_t> column = header.index_of(real.name)) {
+        t.*real.member = row.finite_or_not_given(*column, real.name);
+      }
+    }
+    if (used_column) {
+      t.ranges_used = static_cast<int>(row.integer(*used_column, kUsed, 0, kMaxId));
+    }
+    if (rejected_column) {
+      t.ranges_rejected = static_cast<int>(row.integer(*rejected_column, kRejected, 0, kMaxId));
+    }
+    // Without a status column a row with a position is taken as usable.
+    t.status = std::isnan(t.x_m) ? TransponderStatus::kUnobservable : TransponderStatus::kOk;
+    if (status_column) {
+      const std::string_view name = row.text(*status_column);
+      bool known = false;
+      for (const TransponderStatus status :
+           {TransponderStatus::kKnown, TransponderStatus::kOk, TransponderStatus::kPoor,
+            TransponderStatus::kUnobservable}) {
+        if (name == to_string(status)) {
+          t.status = status;
+          known = true;
+        }
+      }
+      if (!known) {
+        row.fail(kStatus, "expected known, ok, poor or unobservable, got " + quoted(name));
+      }
+    }
+    const auto [it, inserted] = first_line.try_emplace(t.id, row.line());
+    if (!inserted) {
+      row.fail(kTransponder, "transponder " + std::to_string(t.id) +
+                                 " appears twice (first on line " + std::to_string(it->second) +
+                                 ")");
+    }
+    rows.push_back(t);
+  }
+  if (rows.empty()) {
+    throw InputError(source_name, 0, "", "table has no transponders");
+  }
+  return rows;
+}
+
+std::vector<TransponderResult> read_table_csv(const std::string& path) {
+  return parse_table_csv(read_file(path), path);
 }
 
 }  // namespace lprcal

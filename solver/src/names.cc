@@ -23,6 +23,20 @@ const char* to_string(TransponderStatus status) {
   return "?";
 }
 
+const char* to_string(RangeUse use) {
+  switch (use) {
+    case RangeUse::kUsed:
+      return "used";
+    case RangeUse::kUnitError:
+      return "unit_error";
+    case RangeUse::kOutlier:
+      return "outlier";
+    case RangeUse::kNotLocated:
+      return "not_located";
+  }
+  return "?";
+}
+
 const char* to_string(TerminationType type) {
   switch (type) {
     case TerminationType::kConvergence:

@@ -403,6 +403,14 @@ Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
     progress("covariance", 0.9);
   }
   internal::fill_results(problem, site, chosen.state, chosen.allowed, options, &survey);
+  internal::fill_range_results(problem, drive, chosen.state, chosen.allowed, &survey);
+  // Every pass of the residual test counted only what it removed itself; the
+  // summary counts every range rejected in the end, as the table's rows do.
+  summary.ranges_rejected = 0;
+  for (const RangeResult& range : survey.ranges) {
+    summary.ranges_rejected +=
+        range.use == RangeUse::kOutlier || range.use == RangeUse::kUnitError ? 1 : 0;
+  }
   if (summary.termination != TerminationType::kConvergence) {
     // A refused survey reports no positions: a caller reading the rows alone
     // must not find a transponder marked ok that the solve itself disowned.

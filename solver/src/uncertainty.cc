@@ -254,4 +254,42 @@ void fill_results(const Problem& problem, const Site& site, const State& state,
   }
 }
 
+void fill_range_results(const Problem& problem, const Drive& drive, const State& state,
+                        const std::vector<char>& allowed, Survey* survey) {
+  std::vector<RangeResult>& ranges = survey->ranges;
+  ranges.assign(drive.ranges.size(), RangeResult{});
+  for (std::size_t i = 0; i < drive.ranges.size(); ++i) {
+    const RangeMeasurement& r = drive.ranges[i];
+    RangeResult& result = ranges[i];
+    result.drive_index = static_cast<int>(i);
+    result.cycle = r.cycle;
+    result.transponder = r.transponder;
+    // The problem holds only the ranges the unit accepted; the rest stay unit errors.
+    result.use = r.error_code != 0 ? RangeUse::kUnitError : RangeUse::kNotLocated;
+  }
+  if (allowed.size() != problem.obs.size() ||
+      state.position_active.size() != problem.cycle_ids.size() ||
+      state.transponder_active.size() != problem.transponder_ids.size()) {
+    return;  // no attempt got as far as a state: nothing was located
+  }
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      const Observation& observation = problem.obs[o];
+      RangeResult& result = ranges[static_cast<std::size_t>(observation.drive_index)];
+      const bool located =
+          state.position_active[k] != 0 && state.transponder_active[observation.transponder] != 0;
+      if (located) {
+        result.residual_m = observation.range_m - predicted_range(problem, state, observation, k);
+      }
+      // As in fill_results: a range the residual test removed counts as
+      // rejected whether or not its ends were located in the end.
+      if (allowed[o] == 0) {
+        result.use = RangeUse::kOutlier;
+      } else if (located) {
+        result.use = RangeUse::kUsed;
+      }
+    }
+  }
+}
+
 }  // namespace lprcal::internal

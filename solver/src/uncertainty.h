@@ -23,4 +23,9 @@ void drop_short_track_pieces(std::vector<PositionResult>* trajectory);
 void fill_results(const Problem& problem, const Site& site, const State& state,
                   const std::vector<char>& allowed, const SolveOptions& options, Survey* survey);
 
+// Survey::ranges: what became of every range of `drive` (the drive `problem`
+// was built from), with the same rules of used and rejected as fill_results.
+void fill_range_results(const Problem& problem, const Drive& drive, const State& state,
+                        const std::vector<char>& allowed, Survey* survey);
+
 }  // namespace lprcal::internal

@@ -20,6 +20,12 @@ Site read_site_toml(const std::string& path);
 Site parse_site_toml(const std::string& text, const std::string& source_name);
 
 std::string format_table_csv(const Survey& survey);
+// A transponder table as format_table_csv writes it (an earlier calibration,
+// to compare with). Required columns: transponder, x_m, y_m; the others are
+// read when present. An empty x_m or y_m is a transponder without position.
+std::vector<TransponderResult> parse_table_csv(const std::string& text,
+                                               const std::string& source_name);
+std::vector<TransponderResult> read_table_csv(const std::string& path);
 std::string format_trajectory_csv(const Survey& survey);
 std::string format_drive_csv(const Drive& drive);
 std::string format_site_toml(const Site& site);

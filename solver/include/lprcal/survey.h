@@ -33,6 +33,30 @@ struct TransponderResult {
   TransponderStatus status = TransponderStatus::kUnobservable;
 };
 
+// What the solver did with one range of the drive.
+enum class RangeUse {
+  kUsed,        // in the final solution
+  kUnitError,   // flagged by the unit (error_code != 0): never used
+  kOutlier,     // rejected by the residual test (multipath, gross error)
+  kNotLocated,  // its cycle or its transponder was not located, so it could not be used
+};
+const char* to_string(RangeUse use);
+
+// One range of the drive and its residual after the solve. Counted per
+// transponder, kUsed is TransponderResult::ranges_used and kUnitError plus
+// kOutlier is ranges_rejected.
+struct RangeResult {
+  int drive_index = 0;     // index into Drive::ranges of the drive that was solved
+  std::int64_t cycle = 0;  // the range's cycle and transponder, to check the drive matches
+  int transponder = 0;
+  // Measured minus predicted slant range, metres (a reflection, which
+  // lengthens the path, makes it positive): given wherever both the cycle and
+  // the transponder have a solved position, so for every used range and most
+  // outliers; NaN for unit errors and ranges that were not located.
+  double residual_m = kNotGiven;
+  RangeUse use = RangeUse::kNotLocated;
+};
+
 struct PositionResult {
   std::int64_t cycle = 0;
   double time_s = kNotGiven;
@@ -62,7 +86,7 @@ struct Summary {
   double total_seconds = 0.0;
   int ranges_total = 0;
   int ranges_used = 0;
-  int ranges_rejected = 0;
+  int ranges_rejected = 0;  // by the unit or as outliers: the rows' ranges_rejected summed
   int cycles_located = 0;
   int cycles_total = 0;
   int transponders_known = 0;
@@ -82,6 +106,7 @@ struct Summary {
 struct Survey {
   std::vector<TransponderResult> transponders;  // ordered by id
   std::vector<PositionResult> trajectory;       // ordered by cycle
+  std::vector<RangeResult> ranges;              // one per range of the drive, in drive order
   Summary summary;
 };
 
