@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One entry point for set-up, build and the main jobs (see README.md):
-#   ./build.sh demo    install what is missing, build, simulate the default site and survey it
+#   ./build.sh demo    install what is missing, build, run a commissioning on the virtual unit
 #   ./build.sh test    install what is missing, build, run every test
 #   ./build.sh bench   install what is missing, build, run the benchmarks (docs/performance.md)
 #   ./build.sh build   install what is missing and build only
@@ -22,7 +22,7 @@ cmake --build build -j"$(nproc)"
 
 case "$job" in
   demo)
-    exec build/bin/lprcal demo
+    exec scripts/commissioning-demo.sh --bin build/bin
     ;;
   test)
     cd build

@@ -2,8 +2,11 @@
 //   lprcal solve     ranges of one drive + site file -> transponder table
 //   lprcal simulate  a simulated site, drive and truth, for trials and tests
 //   lprcal demo      simulate the default site, solve it, compare with the truth
-// Exit status: 0 done, 1 the solve did not converge, 2 bad input (one line on
-// stderr names file, line and field), 3 an output could not be written.
+//   lprcal status|record|drives|import|export|calibrate|calibrations|table|
+//          write|rollback|compare|report   talk to a running lprcald (client_commands.h)
+// Exit status: 0 done, 1 the solve did not converge (or lprcald refused), 2 bad
+// input (one line on stderr names file, line and field), 3 an output could not
+// be written, 4 lprcald could not be reached.
 
 #include <CLI/CLI.hpp>
 #include <chrono>
@@ -17,8 +20,10 @@
 #include <utility>
 #include <vector>
 
+#include "client_commands.h"
 #include "lprcal/error.h"
 #include "lprcal/io.h"
+#include "lprcal/report.h"
 #include "lprcal/simulate.h"
 #include "lprcal/solve.h"
 
@@ -34,6 +39,8 @@ struct SolveArguments {
   std::string site;
   std::string out;
   std::string trajectory;
+  std::string report;
+  std::string previous;
   std::string objective = "range";
   std::string loss = "cauchy";
   int threads = 0;
@@ -77,14 +84,51 @@ lprcal::SolveOptions solve_options(const SolveArguments& args) {
   return options;
 }
 
+// The calibration report of an offline solve (docs/report.md).
+std::string solve_report(const SolveArguments& args, const lprcal::Drive& drive,
+                         const lprcal::Site& site, const lprcal::Survey& survey,
+                         const std::vector<lprcal::TransponderResult>& previous) {
+  lprcal::ReportInput input;
+  input.drive = &drive;
+  input.site = &site;
+  input.survey = &survey;
+  if (!args.previous.empty()) {
+    input.previous = &previous;
+    input.previous_source = args.previous;
+  }
+  const double now =
+      std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+  lprcal::ReportProvenance& provenance = input.provenance;
+  provenance.program_version = LPRCAL_VERSION;
+  provenance.drive = args.drive;
+  provenance.site_source = args.site;
+  provenance.site_text = lprcal::read_file(args.site);
+  provenance.options =
+      "objective " + args.objective + ", loss " + args.loss + ", threads " +
+      (args.threads == 0 ? std::string("all cores") : std::to_string(args.threads));
+  provenance.solved_at = lprcal::report_utc_time(now);
+  provenance.created_at = provenance.solved_at;
+  return lprcal::render_report_html(input);
+}
+
 int run_solve(const SolveArguments& args) {
   const lprcal::Drive drive = lprcal::read_drive_csv(args.drive);
   const lprcal::Site site = lprcal::read_site_toml(args.site);
+  // A bad previous table is bad input, found before minutes of solving, not after.
+  const std::vector<lprcal::TransponderResult> previous =
+      args.previous.empty() ? std::vector<lprcal::TransponderResult>{}
+                            : lprcal::read_table_csv(args.previous);
   const lprcal::Survey survey =
       lprcal::solve(drive, site, solve_options(args), stderr_progress(args.quiet));
   std::printf("%s\n", survey.summary.one_line().c_str());
   if (!survey.summary.usable()) {
-    std::fprintf(stderr, "lprcal: %s: no table written: %s\n", args.drive.c_str(),
+    // The report of a refused survey says why, with the drive's pictures;
+    // it is written although the table is not.
+    if (!args.report.empty()) {
+      lprcal::write_file_atomic(args.report, solve_report(args, drive, site, survey, previous));
+    }
+    std::fprintf(stderr, "lprcal: %s: no table written%s: %s\n", args.drive.c_str(),
+                 args.report.empty() ? "" : " (the report says why)",
                  survey.summary.message.c_str());
     return kExitNoConvergence;
   }
@@ -92,6 +136,9 @@ int run_solve(const SolveArguments& args) {
       {args.out, lprcal::format_table_csv(survey)}};
   if (!args.trajectory.empty()) {
     outputs.push_back({args.trajectory, lprcal::format_trajectory_csv(survey)});
+  }
+  if (!args.report.empty()) {
+    outputs.push_back({args.report, solve_report(args, drive, site, survey, previous)});
   }
   lprcal::write_files_atomic(outputs);
   return kExitOk;
@@ -182,6 +229,10 @@ int main(int argc, char** argv) {
   solve->add_option("--site", solve_args.site, "Site TOML (docs/formats.md)")->required();
   solve->add_option("--out", solve_args.out, "Transponder table CSV to write")->required();
   solve->add_option("--trajectory", solve_args.trajectory, "Also write the antenna trajectory CSV");
+  solve->add_option("--report", solve_args.report,
+                    "Also write the calibration report, one HTML file (docs/report.md)");
+  solve->add_option("--previous", solve_args.previous,
+                    "--report: an earlier table CSV to find moved transponders in");
   solve
       ->add_option("--objective", solve_args.objective,
                    "range (robust, default) or seed (the paper's F)")
@@ -211,6 +262,9 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"hall", "loop", "seed", "straight"}));
   demo->add_option("--seed", demo_args.seed, "Random seed");
 
+  lprcal::ClientArguments client_args;
+  lprcal::add_client_commands(app, client_args);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -233,6 +287,9 @@ int main(int argc, char** argv) {
     }
     if (*demo) {
       return run_demo(demo_args);
+    }
+    if (const std::optional<int> code = lprcal::run_client_command(app, client_args)) {
+      return *code;
     }
   } catch (const lprcal::InputError& e) {
     std::fprintf(stderr, "lprcal: %s\n", e.what());

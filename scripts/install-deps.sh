@@ -8,9 +8,16 @@ packages=(
   build-essential cmake pkg-config
   libeigen3-dev libsuitesparse-dev
   libtomlplusplus-dev libcli11-dev nlohmann-json3-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
   libmodbus-dev
+  libsqlite3-dev libsystemd-dev
+  # tests/systemd: systemd-analyze verify and security on the installed unit
+  systemd
+  libgtest-dev libgmock-dev libbenchmark-dev
   clang-format
+  # scripts/fuzz.sh: libFuzzer targets (docs/reliability.md)
+  clang libclang-rt-14-dev
+  # tests/report: the calibration report in a real browser; zlib decodes its screenshots
+  chromium zlib1g-dev
   # tests/vm/can-vm.sh: SocketCAN tests in a qemu VM (its kernel comes via apt-get download)
   qemu-system-x86 busybox-static cpio xz-utils
   can-utils

@@ -25,8 +25,10 @@ find_program(CLANG_FORMAT clang-format)
 if(CLANG_FORMAT)
   file(GLOB_RECURSE LPRCAL_FORMATTED_SOURCES CONFIGURE_DEPENDS
     ${PROJECT_SOURCE_DIR}/solver/*.cc ${PROJECT_SOURCE_DIR}/solver/*.h
+    ${PROJECT_SOURCE_DIR}/report/*.cc ${PROJECT_SOURCE_DIR}/report/*.h
     ${PROJECT_SOURCE_DIR}/cli/*.cc ${PROJECT_SOURCE_DIR}/bench/*.cc
     ${PROJECT_SOURCE_DIR}/drivers/*.cc ${PROJECT_SOURCE_DIR}/drivers/*.h
+    ${PROJECT_SOURCE_DIR}/daemon/*.cc ${PROJECT_SOURCE_DIR}/daemon/*.h
     ${PROJECT_SOURCE_DIR}/tests/*.cc ${PROJECT_SOURCE_DIR}/tests/*.h)
   add_test(NAME clang_format
     COMMAND ${CLANG_FORMAT} --dry-run --Werror ${LPRCAL_FORMATTED_SOURCES}
@@ -35,5 +37,13 @@ endif()
 
 # Driver and virtual-unit tests on this machine's kernel (Modbus, codecs, candump).
 add_subdirectory(drivers)
+# Daemon tests.
+add_subdirectory(daemon)
+# The calibration report, in a real browser too.
+add_subdirectory(report)
 # SocketCAN tests: a real vcan bus, inside the throw-away VM of tests/vm.
 add_subdirectory(can)
+
+# The service as installed: FHS places, systemd-analyze verify and security.
+add_test(NAME systemd_unit COMMAND ${PROJECT_SOURCE_DIR}/tests/systemd/check-unit.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(systemd_unit PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120)

@@ -40,3 +40,15 @@ if(LPRCAL_WITH_SOCKETCAN)
   set_tests_properties(can_vm_tests PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600 LABELS vm)
 endif()
 
+# The whole commissioning flow over CAN: lpr-unit plays a drive on vcan0,
+# lprcald records it, calibrates, writes the table back over CAN, and the
+# table lpr-unit holds is checked against the truth (scripts/commissioning-demo.sh).
+if(LPRCAL_WITH_SOCKETCAN)
+  add_test(NAME can_vm_commissioning
+    COMMAND ${PROJECT_SOURCE_DIR}/tests/vm/can-vm.sh --timeout 400
+      --file ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} --file ${PROJECT_SOURCE_DIR}/scripts
+      -- ${PROJECT_SOURCE_DIR}/scripts/commissioning-demo.sh
+      --bin ${CMAKE_RUNTIME_OUTPUT_DIRECTORY} --transport socketcan --speed 20)
+  set_tests_properties(can_vm_commissioning PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 600 LABELS vm)
+endif()
+
