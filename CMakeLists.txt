@@ -12,6 +12,18 @@ set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 option(LPRCAL_BUILD_TESTS "Build the test suite" ON)
 option(LPRCAL_BUILD_BENCHMARKS "Build the Google Benchmark cases" ON)
+# libFuzzer targets of every parser (tests/fuzz, scripts/fuzz.sh): clang only,
+# in a build directory of their own, because every library is instrumented.
+option(LPRCAL_BUILD_FUZZERS "Build the libFuzzer targets (needs clang)" OFF)
+if(LPRCAL_BUILD_FUZZERS)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "LPRCAL_BUILD_FUZZERS needs clang: -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wconversion -Wno-sign-conversion)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -35,6 +47,8 @@ add_subdirectory(cli)
 if(LPRCAL_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+elseif(LPRCAL_BUILD_FUZZERS)
+  add_subdirectory(tests/fuzz)
 endif()
 if(LPRCAL_BUILD_BENCHMARKS)
   add_subdirectory(bench)

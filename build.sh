@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # One entry point for set-up, build and the main jobs (see README.md):
 #   ./build.sh demo    install what is missing, build, run a commissioning on the virtual unit
-#   ./build.sh test    install what is missing, build, run every test
+#   ./build.sh test    install what is missing, build, run every test (with CI=true or
+#                      LPRCAL_HARDENING=1 also the sanitizer, fuzzing and load stage)
 #   ./build.sh bench   install what is missing, build, run the benchmarks (docs/performance.md)
 #   ./build.sh build   install what is missing and build only
 set -euo pipefail
@@ -25,8 +26,12 @@ case "$job" in
     exec scripts/commissioning-demo.sh --bin build/bin
     ;;
   test)
-    cd build
-    exec ctest --output-on-failure -j"$(nproc)"
+    (cd build && ctest --output-on-failure -j"$(nproc)" -LE load)
+    # The hardening stage (docs/reliability.md): sanitizers, fuzzing, load.
+    # CI runs it; a developer's `./build.sh test` stays quick without it.
+    if [ "${CI:-}" = true ] || [ "${LPRCAL_HARDENING:-0}" = 1 ]; then
+      exec scripts/hardening.sh
+    fi
     ;;
   bench)
     exec scripts/run-benchmarks.sh

@@ -43,6 +43,10 @@ add_subdirectory(daemon)
 add_subdirectory(report)
 # SocketCAN tests: a real vcan bus, inside the throw-away VM of tests/vm.
 add_subdirectory(can)
+# Fuzz harnesses replayed on their crash inputs and seeds (docs/reliability.md).
+add_subdirectory(fuzz)
+# Load: an hour at 100 Hz x 30 transponders at 20x (label load, docs/reliability.md).
+add_subdirectory(load)
 
 # The service as installed: FHS places, systemd-analyze verify and security.
 add_test(NAME systemd_unit COMMAND ${PROJECT_SOURCE_DIR}/tests/systemd/check-unit.sh ${CMAKE_BINARY_DIR})

@@ -10,6 +10,15 @@ if(LPRCAL_DAEMON_TEST_SOURCES)
     LPRCAL_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
     LPRCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(lprcal_daemon_tests lprcald lprcal lpr-unit)
+  # The clock-jump test preloads this into lprcald. It is left out of the
+  # sanitizers: it only forwards clock_gettime, and an instrumented preload
+  # would have to come after the ASan runtime.
+  add_library(lprcal_clock_shift MODULE ${PROJECT_SOURCE_DIR}/tests/support/clock_shift.cc)
+  target_compile_options(lprcal_clock_shift PRIVATE -fno-sanitize=all)
+  target_link_libraries(lprcal_clock_shift PRIVATE ${CMAKE_DL_LIBS})
+  add_dependencies(lprcal_daemon_tests lprcal_clock_shift)
+  target_compile_definitions(lprcal_daemon_tests PRIVATE
+    LPRCAL_CLOCK_SHIFT_LIBRARY="$<TARGET_FILE:lprcal_clock_shift>")
   gtest_discover_tests(lprcal_daemon_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endif()
 

@@ -399,7 +399,14 @@ TEST_F(Commissioning, KillNineWhileRecordingLosesNothingCommitted) {
     }
     ASSERT_EQ(stored[i].ranges, played.at(stored[i].cycle)->ranges);
   }
+  // Most of the drive was recorded between the kills. A sanitized daemon
+  // (scripts/sanitizer-tests.sh) takes several times longer to restart, so
+  // more of the drive passes while it is down.
+#ifdef __SANITIZE_ADDRESS__
+  EXPECT_GT(stored.size(), drive.size() / 4);
+#else
   EXPECT_GT(stored.size(), drive.size() / 2);
+#endif
   EXPECT_EQ(stored.size() + static_cast<std::size_t>(store.drive(1)->missed_cycles) +
                 (stored.front().cycle - drive.front().cycle),
             drive.size() - (drive.back().cycle - stored.back().cycle));

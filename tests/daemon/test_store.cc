@@ -885,8 +885,16 @@ TEST_F(StoreTest, SigkillAtAnyMomentLosesNoCommittedBatchAndTearsNone) {
     char byte = 0;
     ASSERT_EQ(::read(ready[0], &byte, 1), 1) << "the recorder did not start";
     ::close(ready[0]);
-    std::this_thread::sleep_for(
-        std::chrono::microseconds(std::uniform_int_distribution<int>(2000, 150000)(random)));
+    // Up to a few batches' time. Sanitized builds (scripts/sanitizer-tests.sh)
+    // append several times slower, so their window is wider, or no kill
+    // would come after a commit.
+#ifdef __SANITIZE_ADDRESS__
+    constexpr int kLongestPauseUs = 600000;
+#else
+    constexpr int kLongestPauseUs = 150000;
+#endif
+    std::this_thread::sleep_for(std::chrono::microseconds(
+        std::uniform_int_distribution<int>(2000, kLongestPauseUs)(random)));
     ASSERT_EQ(::kill(child, SIGKILL), 0);
     int status = 0;
     ASSERT_EQ(::waitpid(child, &status, 0), child);
