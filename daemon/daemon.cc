@@ -102,6 +102,7 @@ nlohmann::json transport_json(const TransportStatus& s) {
           {"bus_errors", s.bus_errors},
           {"reopens", s.reopens},
           {"unit_restarts", s.unit_restarts},
+          {"late_cycles", s.late_cycles},
           {"last_error", s.last_error}};
 }
 

@@ -20,7 +20,8 @@ std::string hex(unsigned value) {
 
 }  // namespace
 
-InputBlock encode_input_block(const CycleRecord& cycle, std::uint32_t unit_time_ms) {
+InputBlock encode_input_block(const CycleRecord& cycle, std::uint32_t unit_time_ms,
+                              std::uint16_t history_slots) {
   if (cycle.ranges.size() > kMaxRangesPerCycle) {
     throw std::invalid_argument(
         "cycle " + std::to_string(cycle.cycle) + " has " + std::to_string(cycle.ranges.size()) +
@@ -31,6 +32,7 @@ InputBlock encode_input_block(const CycleRecord& cycle, std::uint32_t unit_time_
   regs[kCountRegister] = static_cast<std::uint16_t>(cycle.ranges.size());
   regs[kVersionRegister] = kProtocolVersion;
   put_u32(&regs[kUnitTimeRegister], unit_time_ms);
+  regs[kHistoryDepthRegister] = history_slots;
   for (std::size_t k = 0; k < cycle.ranges.size(); ++k) {
     const RangeRecord& r = cycle.ranges[k];
     if (r.distance_mm > kNoDistance) {
@@ -73,6 +75,12 @@ DecodedBlock decode_input_block(const std::uint16_t* regs, std::size_t count) {
   }
   out.cycle.cycle = get_u32(&regs[kCounterRegister]);
   out.unit_time_ms = get_u32(&regs[kUnitTimeRegister]);
+  out.history_slots = regs[kHistoryDepthRegister];
+  if (out.history_slots > kHistorySlots) {
+    out.problem = "input register 6: a history of " + std::to_string(out.history_slots) +
+                  " cycles, at most " + std::to_string(kHistorySlots) + " fit the registers";
+    return out;
+  }
   out.cycle.ranges.resize(n);
   for (std::size_t k = 0; k < n; ++k) {
     const int base = kFirstSlotRegister + kRangeSlotRegisters * static_cast<int>(k);

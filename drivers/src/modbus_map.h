@@ -23,6 +23,20 @@ inline constexpr std::uint16_t kProtocolVersion = 1;
 // Register 3 holds 0 until the unit has measured its first cycle since it
 // started; such a block carries no cycle and the client skips it.
 inline constexpr std::uint16_t kNoCycleYet = 0;
+// The cycle history (docs/protocol.md, "The cycle history"): the unit keeps
+// its last kHistorySlots cycles, cycle c in the 88-register slot c mod
+// kHistorySlots from kHistoryAddress on, and names the depth in register 6
+// of the current block (0: a unit without history). A client that finds a
+// gap in the counters reads the cycles it missed from there, so a poll that
+// came late loses nothing.
+inline constexpr int kHistoryDepthRegister = 6;
+inline constexpr int kHistoryAddress = 4096;
+inline constexpr int kHistorySlots = 512;
+inline constexpr int kHistoryEnd = kHistoryAddress + kHistorySlots * kInputBlockRegisters;
+inline int history_slot_address(std::uint32_t counter, int slots) {
+  return kHistoryAddress +
+         static_cast<int>(counter % static_cast<std::uint32_t>(slots)) * kInputBlockRegisters;
+}
 
 // Holding registers.
 inline constexpr int kCommandRegister = 1000;
@@ -53,14 +67,17 @@ inline std::uint32_t get_u32(const std::uint16_t* regs) {
 
 // Throws std::invalid_argument (naming the cycle) for a cycle the block
 // cannot carry: more than 16 ranges, a distance above 0xFFFFFF.
-InputBlock encode_input_block(const CycleRecord& cycle, std::uint32_t unit_time_ms);
+// `history_slots` goes to register 6 (0: no history).
+InputBlock encode_input_block(const CycleRecord& cycle, std::uint32_t unit_time_ms,
+                              std::uint16_t history_slots = 0);
 
 enum class BlockKind { kCycle, kEmpty, kMalformed };
 struct DecodedBlock {
   BlockKind kind = BlockKind::kMalformed;
   CycleRecord cycle;  // kCycle: counter and ranges (no receive times)
   std::uint32_t unit_time_ms = 0;
-  std::string problem;  // kMalformed: one line naming the register
+  int history_slots = 0;  // register 6: how many past cycles the unit keeps
+  std::string problem;    // kMalformed: one line naming the register
 };
 DecodedBlock decode_input_block(const std::uint16_t* regs, std::size_t count);
 

@@ -469,7 +469,76 @@ class ModbusTransport final : public Transport {
       status_.last_error = name_ + ": " + block.problem;
       return;
     }
+    if (block.history_slots > 0 && !read_history(block.cycle.cycle, block.history_slots)) {
+      return;  // the next poll reads this cycle again and resumes the catch-up
+    }
     accept(std::move(block.cycle), rx_realtime, rx_monotonic);
+  }
+
+  // The current block holds only the newest cycle: the ones the unit
+  // published since the last delivered one, before this poll, are read from
+  // its history, oldest first (docs/protocol.md, "The cycle history"). A
+  // slot that holds another cycle (the unit dropped that one, or this
+  // client is more than the history behind) is left for accept() to count
+  // as missed. False when a read failed without an answer (timeout, broken
+  // reply, link lost): the current cycle then waits for the next poll, so
+  // the catch-up resumes where it stopped. An exception is an answer: the
+  // unit cannot serve that slot, and its cycle is counted as missed.
+  bool read_history(std::uint32_t current, int slots) {
+    std::uint32_t last = 0;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (!have_counter_) {
+        return true;
+      }
+      last = last_counter_;
+    }
+    const std::uint32_t step = current - last;
+    if (step < 2 || step >= 0x80000000U) {
+      return true;  // nothing missed, or the unit restarted: its history is not ours
+    }
+    // The unit holds `current` and the slots - 1 cycles before it.
+    const std::uint32_t behind = std::min(step - 1, static_cast<std::uint32_t>(slots - 1));
+    for (std::uint32_t wanted = current - behind; wanted != current; ++wanted) {
+      if (ctx_ == nullptr) {
+        return false;
+      }
+      flush_if_needed();
+      modbus::InputBlock regs{};
+      const int address = modbus::history_slot_address(wanted, slots);
+      const int rc =
+          modbus_read_input_registers(ctx_, address, modbus::kInputBlockRegisters, regs.data());
+      const int error = errno;
+      const double rx_realtime = realtime_now_s();
+      const double rx_monotonic = monotonic_now_s();
+      if (rc == -1) {
+        note_failure("read input registers " + registers(address, modbus::kInputBlockRegisters) +
+                         " (history of cycle " + std::to_string(wanted) + ")",
+                     error, true);
+        if (classify(error) == Failure::kException) {
+          continue;
+        }
+        return false;
+      }
+      note_reply();
+      modbus::DecodedBlock block =
+          modbus::decode_input_block(regs.data(), static_cast<std::size_t>(rc));
+      if (block.kind == modbus::BlockKind::kMalformed) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        ++status_.malformed;
+        status_.last_error =
+            name_ + ": history of cycle " + std::to_string(wanted) + ": " + block.problem;
+        continue;
+      }
+      if (block.kind == modbus::BlockKind::kCycle && block.cycle.cycle == wanted) {
+        {
+          std::lock_guard<std::mutex> lock(mutex_);
+          ++status_.late_cycles;
+        }
+        accept(std::move(block.cycle), rx_realtime, rx_monotonic);
+      }
+    }
+    return true;
   }
 
   void accept(CycleRecord cycle, double rx_realtime, double rx_monotonic) {

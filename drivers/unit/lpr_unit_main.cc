@@ -78,6 +78,7 @@ struct ServeArguments {
   std::string interface = "vcan0";
   std::string base_id = "0x300";
   int unit_id = 1;
+  int modbus_history = 512;
   std::string drive;
   double speed = 1.0;
   int cycle_period_ms = 100;
@@ -359,6 +360,7 @@ int run_serve(const ServeArguments& args) {
   lprcal::UnitServerOptions options;
   options.kind = args.transport;
   options.modbus_unit_id = args.unit_id;
+  options.modbus_history = args.modbus_history;
   options.serial_baud = args.baud;
   options.serial_parity = args.parity.at(0);
   options.can_interface = args.interface;
@@ -544,6 +546,10 @@ int main(int argc, char** argv) {
   serve->add_option("--interface", args.interface, "socketcan: the CAN interface");
   serve->add_option("--base-id", args.base_id, "socketcan: base identifier (0x300)");
   serve->add_option("--unit-id", args.unit_id, "Modbus unit id")->check(CLI::Range(1, 247));
+  serve
+      ->add_option("--modbus-history", args.modbus_history,
+                   "Modbus: past cycles kept for a late poll (0: none, as an older unit)")
+      ->check(CLI::Range(0, 512));
   serve->add_option("--drive", args.drive, "The drive CSV to play (docs/formats.md)")->required();
   serve->add_option("--speed", args.speed, "Playback speed, x real time (0: as fast as possible)")
       ->check(CLI::NonNegativeNumber);

@@ -91,13 +91,19 @@ class ModbusUnitServer final : public UnitServer {
 
   void start() override {
     tcp_ = options_.kind == "modbus-tcp";
+    if (options_.modbus_history < 0 || options_.modbus_history > modbus::kHistorySlots) {
+      throw std::runtime_error("modbus unit: a history of " +
+                               std::to_string(options_.modbus_history) + " cycles, at most " +
+                               std::to_string(modbus::kHistorySlots) + " fit the registers");
+    }
     if (!tcp_ && options_.kind != "modbus-rtu") {
       throw std::runtime_error("modbus unit: unknown kind '" + options_.kind + "'");
     }
     start_time_ = std::chrono::steady_clock::now();
     mapping_ = modbus_mapping_new_start_address(
         0, 0, 0, 0, modbus::kHoldingFirst, modbus::kHoldingEnd - modbus::kHoldingFirst,
-        modbus::kInputBlockAddress, modbus::kInputBlockRegisters);
+        modbus::kInputBlockAddress,
+        options_.modbus_history > 0 ? modbus::kHistoryEnd : modbus::kInputBlockRegisters);
     if (mapping_ == nullptr) {
       throw std::runtime_error("modbus unit: register mapping: " + errno_text(errno));
     }
@@ -130,10 +136,15 @@ class ModbusUnitServer final : public UnitServer {
     const auto ms = std::chrono::duration_cast<std::chrono::milliseconds>(
                         std::chrono::steady_clock::now() - start_time_)
                         .count();
-    const modbus::InputBlock block =
-        modbus::encode_input_block(cycle, static_cast<std::uint32_t>(ms));
+    const modbus::InputBlock block = modbus::encode_input_block(
+        cycle, static_cast<std::uint32_t>(ms), static_cast<std::uint16_t>(options_.modbus_history));
     std::lock_guard<std::mutex> lock(mutex_);
     std::copy(block.begin(), block.end(), mapping_->tab_input_registers);
+    if (options_.modbus_history > 0) {
+      std::copy(block.begin(), block.end(),
+                mapping_->tab_input_registers +
+                    modbus::history_slot_address(cycle.cycle, options_.modbus_history));
+    }
   }
 
   bool client_present() const override { return client_present_.load(); }

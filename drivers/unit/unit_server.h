@@ -24,6 +24,9 @@ struct UnitServerOptions {
   int serial_data_bits = 8;
   int serial_stop_bits = 1;
   int modbus_unit_id = 1;
+  // Past cycles the Modbus unit keeps for a late poll (docs/protocol.md,
+  // "The cycle history"); 0 behaves as a unit without one.
+  int modbus_history = 512;
 };
 
 class UnitServer {

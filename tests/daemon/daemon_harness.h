@@ -1,5 +1,5 @@
 #pragma once
-// What the fault, abuse and load tests share: lprcald, lpr-unit and the
+// What the commissioning, fault and abuse tests share: lprcald, lpr-unit and the
 // lprcal client run as real processes (tests/support/process.h), a config
 // written per test, lpr-unit's control socket, and the daemon's status.
 // Every wait has a deadline.
@@ -98,6 +98,7 @@ class DaemonHarness : public ::testing::Test {
     port_ = testing::free_tcp_port();
     socket_ = dir_.file("control.sock");
     database_ = dir_.file("lprcal.db");
+    site_file_ = dir_.file("sim/site.toml");
   }
 
   // The config: Modbus TCP to lpr-unit, fast polls and reconnects, plus
@@ -105,10 +106,10 @@ class DaemonHarness : public ::testing::Test {
   void write_config(const std::map<std::string, std::string>& extra = {}) {
     std::map<std::string, std::string> sections = {
         {"bus", "kind = \"modbus-tcp\"\nmodbus_host = \"127.0.0.1\"\nmodbus_port = " +
-                    std::to_string(port_) +
-                    "\npoll_interval_ms = 2\nresponse_timeout_ms = 100\n"
-                    "reopen_min_ms = 20\nreopen_max_ms = 200\n"},
-        {"site", "file = \"" + dir_.file("sim/site.toml") + "\"\n"},
+                    std::to_string(port_) + "\npoll_interval_ms = 2\nresponse_timeout_ms = " +
+                    std::to_string(response_timeout_ms_) +
+                    "\nreopen_min_ms = 20\nreopen_max_ms = 200\n"},
+        {"site", "file = \"" + site_file_ + "\"\n"},
         {"storage", "database = \"" + database_ + "\"\ncommit_interval_ms = 200\n"},
         {"control", "socket = \"" + socket_ + "\"\n"},
         {"recording", "coverage_interval_s = 1\n"},
@@ -193,10 +194,13 @@ class DaemonHarness : public ::testing::Test {
 
   std::string daemon_log() const { return testing::read_text(dir_.file("daemon.log")); }
 
-  testing::TempDir dir_{"lprcal-hardening"};
+  testing::TempDir dir_{"lprcal-daemon"};
   int port_ = 0;
   std::string socket_;
   std::string database_;
+  std::string site_file_;  // the simulated site unless a test says otherwise
+  // Short, so the fault tests' silent polls cost little time.
+  int response_timeout_ms_ = 100;
 };
 
 }  // namespace lprcal::harness

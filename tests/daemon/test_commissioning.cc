@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "control_server.h"
+#include "daemon_harness.h"
 #include "lprcal/drive_cycles.h"
 #include "lprcal/io.h"
 #include "store.h"
@@ -31,28 +32,7 @@ namespace {
 using std::chrono::milliseconds;
 using std::chrono::seconds;
 
-const std::string kBin = LPRCAL_BIN_DIR;
-
-// One line to lpr-unit's control socket, one line back.
-std::string unit_request(const std::string& socket_path, const std::string& line) {
-  const int fd = socket(AF_UNIX, SOCK_STREAM, 0);
-  sockaddr_un address{};
-  address.sun_family = AF_UNIX;
-  std::snprintf(address.sun_path, sizeof address.sun_path, "%s", socket_path.c_str());
-  if (connect(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0) {
-    close(fd);
-    return "";
-  }
-  const std::string request = line + "\n";
-  [[maybe_unused]] const ssize_t sent = write(fd, request.data(), request.size());
-  std::string reply;
-  char c = 0;
-  while (read(fd, &c, 1) == 1 && c != '\n') {
-    reply += c;
-  }
-  close(fd);
-  return reply;
-}
+using harness::kBin;
 
 // lpr-unit's table store: header, then transponder,x_mm,y_mm,height_mm rows.
 TransponderTable parse_table_store(const std::string& text, const std::string&) {
@@ -82,79 +62,22 @@ std::map<int, std::pair<double, double>> read_truth(const std::string& path) {
   return truth;
 }
 
-class Commissioning : public ::testing::Test {
+class Commissioning : public harness::DaemonHarness {
  protected:
   void SetUp() override {
-    const testing::CommandResult sim = testing::run_command(
-        {kBin + "/lprcal", "simulate", "--kind", "seed", "--seed", "3", "--out", dir_.file("sim")});
-    ASSERT_EQ(sim.exit_code, 0) << sim.err;
-    port_ = testing::free_tcp_port();
-    socket_ = dir_.file("control.sock");
-    write_config(dir_.file("sim/site.toml"));
+    DaemonHarness::SetUp();
+    if (HasFatalFailure()) {
+      return;
+    }
+    // The commissioning flow runs with the bus's default response timeout.
+    response_timeout_ms_ = 500;
+    write_config();
   }
 
-  void write_config(const std::string& site) {
-    testing::write_text(dir_.file("lprcald.toml"),
-                        "[bus]\nkind = \"modbus-tcp\"\nmodbus_host = \"127.0.0.1\"\n"
-                        "modbus_port = " +
-                            std::to_string(port_) +
-                            "\npoll_interval_ms = 2\nreopen_min_ms = 20\nreopen_max_ms = 200\n"
-                            "[site]\nfile = \"" +
-                            site + "\"\n[storage]\ndatabase = \"" + dir_.file("lprcal.db") +
-                            "\"\ncommit_interval_ms = 200\n[control]\nsocket = \"" + socket_ +
-                            "\"\n[recording]\ncoverage_interval_s = 1\n");
+  void use_site(const std::string& site) {
+    site_file_ = site;
+    write_config();
   }
-
-  testing::ChildProcess start_unit(const std::vector<std::string>& extra, double speed = 50) {
-    std::vector<std::string> argv = {kBin + "/lpr-unit", "serve",
-                                     "--transport",      "modbus-tcp",
-                                     "--listen",         "127.0.0.1:" + std::to_string(port_),
-                                     "--drive",          dir_.file("sim/drive.csv"),
-                                     "--speed",          std::to_string(speed),
-                                     "--table-store",    dir_.file("unit-table.csv"),
-                                     "--control",        dir_.file("unit.sock"),
-                                     "--ready-file",     dir_.file("unit.ready")};
-    argv.insert(argv.end(), extra.begin(), extra.end());
-    unlink(dir_.file("unit.ready").c_str());
-    testing::ChildProcess unit(argv, dir_.file("unit.log"));
-    EXPECT_TRUE(testing::wait_until(
-        [&] { return access(dir_.file("unit.ready").c_str(), F_OK) == 0; }, seconds(10)))
-        << unit.log();
-    return unit;
-  }
-
-  testing::ChildProcess start_daemon() {
-    testing::ChildProcess daemon({kBin + "/lprcald", "--config", dir_.file("lprcald.toml")},
-                                 dir_.file("daemon.log"));
-    EXPECT_TRUE(testing::wait_until(
-        [&] {
-          try {
-            return control_request(socket_, {{"cmd", "status"}}, 500).value("ok", false);
-          } catch (const std::exception&) {
-            return false;
-          }
-        },
-        seconds(10)))
-        << testing::read_text(dir_.file("daemon.log"));
-    return daemon;
-  }
-
-  testing::CommandResult client(std::vector<std::string> args,
-                                milliseconds timeout = seconds(120)) {
-    args.insert(args.begin(), kBin + "/lprcal");
-    args.push_back("--socket");
-    args.push_back(socket_);
-    return testing::run_command(args, timeout);
-  }
-
-  nlohmann::json status() { return control_request(socket_, {{"cmd", "status"}}, 5000); }
-
-  nlohmann::json unit_status() {
-    const std::string reply = unit_request(dir_.file("unit.sock"), "status");
-    return reply.empty() ? nlohmann::json::object() : nlohmann::json::parse(reply);
-  }
-
-  bool unit_done() { return unit_status().value("playback", "") == "done"; }
 
   // Records the whole drive: start, play, wait until lpr-unit is done and the
   // daemon has seen as many cycles as were played, stop.
@@ -172,10 +95,6 @@ class Commissioning : public ::testing::Test {
     const testing::CommandResult stop = client({"record", "stop"});
     ASSERT_EQ(stop.exit_code, 0) << stop.err;
   }
-
-  testing::TempDir dir_{"lprcal-commissioning"};
-  int port_ = 0;
-  std::string socket_;
 };
 
 TEST_F(Commissioning, RecordCalibrateWriteOverModbusTcp) {
@@ -341,7 +260,7 @@ TEST_F(Commissioning, WriteNeedsForceWhenTranspondersArePoor) {
   ASSERT_NE(at, std::string::npos);
   site.replace(at, site.find('\n', at) - at, "tolerance_m = 0.001");
   testing::write_text(dir_.file("strict-site.toml"), site);
-  write_config(dir_.file("strict-site.toml"));
+  use_site(dir_.file("strict-site.toml"));
   testing::ChildProcess unit = start_unit({}, 0);
   testing::ChildProcess daemon = start_daemon();
   ASSERT_EQ(client({"import", dir_.file("sim/drive.csv")}).exit_code, 0);
@@ -479,7 +398,7 @@ TEST_F(Commissioning, CalibrationCanBeCancelled) {
                 {kBin + "/lprcal", "simulate", "--kind", "loop", "--out", dir_.file("loop")})
                 .exit_code,
             0);
-  write_config(dir_.file("loop/site.toml"));
+  use_site(dir_.file("loop/site.toml"));
   testing::ChildProcess daemon = start_daemon();
   ASSERT_EQ(client({"import", dir_.file("loop/drive.csv")}).exit_code, 0);
   const nlohmann::json started = control_request(socket_, {{"cmd", "calibrate"}});

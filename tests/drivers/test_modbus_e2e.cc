@@ -269,12 +269,16 @@ TEST_F(ModbusEndToEnd, ExceptionsAreCountedAndRecordingContinues) {
 }
 
 // No reply: the poll times out, is counted, and the next poll works again.
-void no_reply_run(const TempDir& dir, const std::string& store, int silent, std::uint64_t reopens) {
+// `history`: the unit's --modbus-history; with one, the cycles the silent
+// polls did not see are read from it, without one they are missed.
+void no_reply_run(const TempDir& dir, const std::string& store, int silent, std::uint64_t reopens,
+                  int history = 512) {
   const std::string drive = simulated_drive(dir, 60);
   const std::vector<CycleRecord> expected = expected_cycles(drive);
   UnitProcess unit(dir, "unit");
   ASSERT_TRUE(unit.start({"--transport", "modbus-tcp", "--listen", "127.0.0.1:0", "--drive", drive,
-                          "--speed", "5", "--wait-for-client", "--table-store", store}))
+                          "--speed", "5", "--wait-for-client", "--table-store", store,
+                          "--modbus-history", std::to_string(history)}))
       << unit.why();
   TransportConfig config = tcp_config(unit.port());
   config.response_timeout_ms = 100;
@@ -296,9 +300,17 @@ void no_reply_run(const TempDir& dir, const std::string& store, int silent, std:
       << status.last_error;
   EXPECT_EQ(status.reopens, reopens);
   EXPECT_TRUE(status.link_up);
-  EXPECT_GT(status.missed_cycles, 0U);  // the silent polls cost cycles
   EXPECT_TRUE(all_from_drive(expected, got));
   EXPECT_EQ(status.missed_cycles, gaps_inside(expected, got));
+  if (history > 0) {
+    // Caught up from the history: nothing missed after the first cycle.
+    EXPECT_EQ(status.missed_cycles, 0U);
+    EXPECT_GT(status.late_cycles, 0U);
+    EXPECT_EQ(got.size(), expected.size() - (got.front().cycle - expected.front().cycle));
+  } else {
+    EXPECT_GT(status.missed_cycles, 0U);  // the silent polls cost cycles
+    EXPECT_EQ(status.late_cycles, 0U);
+  }
   EXPECT_EQ(unit.terminate(), 0);
 }
 
@@ -308,6 +320,37 @@ TEST_F(ModbusEndToEnd, UnansweredPollsTimeOutAndRecordingRecovers) {
 
 TEST_F(ModbusEndToEnd, ThreeUnansweredPollsReopenTheLink) {
   no_reply_run(dir_, store(), 3, 1);
+}
+
+TEST_F(ModbusEndToEnd, AUnitWithoutHistoryLosesWhatTheSilentPollsMissedAndCountsIt) {
+  no_reply_run(dir_, store(), 3, 1, 0);
+}
+
+TEST_F(ModbusEndToEnd, SlowPollsCatchUpFromTheUnitsHistory) {
+  // 20 ms cycles, a poll every 100 ms: the current block alone would show
+  // one cycle in five.
+  const std::string drive = simulated_drive(dir_, 150);
+  const std::vector<CycleRecord> expected = expected_cycles(drive);
+  UnitProcess unit(dir_, "unit");
+  ASSERT_TRUE(unit.start(tcp_args(drive, "10"))) << unit.why();
+  TransportConfig config = tcp_config(unit.port());
+  config.poll_interval_ms = 100;
+  const std::unique_ptr<Transport> transport = make_transport(config);
+  transport->start();
+  std::vector<CycleRecord> got;
+  EXPECT_TRUE(record(*transport, got, unit, expected.back().cycle)) << unit.why();
+  const TransportStatus status = transport->status();
+  transport->stop();
+
+  ASSERT_FALSE(got.empty());
+  EXPECT_TRUE(all_from_drive(expected, got));
+  // Every cycle from the first one polled on, none missed.
+  EXPECT_EQ(got.size(), expected.size() - (got.front().cycle - expected.front().cycle));
+  EXPECT_EQ(status.missed_cycles, 0U);
+  EXPECT_GT(status.late_cycles, got.size() / 2) << "most cycles came from the history";
+  EXPECT_EQ(status.cycles, got.size());
+  EXPECT_EQ(status.bus_errors, 0U) << status.last_error;
+  EXPECT_EQ(unit.terminate(), 0) << unit.why();
 }
 
 TEST_F(ModbusEndToEnd, GarbageRepliesAreSurvived) {

@@ -117,6 +117,37 @@ TEST(ModbusInputBlock, NamesWhatIsMalformed) {
   EXPECT_EQ(short_block.problem, "input block of 87 registers, expected 88");
 }
 
+TEST(ModbusInputBlock, Register6NamesTheHistoryDepth) {
+  const InputBlock regs = modbus::encode_input_block(sample_cycle(3), 7, 512);
+  EXPECT_EQ(regs[6], 512);
+  EXPECT_EQ(regs[7], 0);
+  const modbus::DecodedBlock back = modbus::decode_input_block(regs.data(), regs.size());
+  ASSERT_EQ(back.kind, BlockKind::kCycle) << back.problem;
+  EXPECT_EQ(back.history_slots, 512);
+  // An older unit: 0, no history.
+  const InputBlock old = modbus::encode_input_block(sample_cycle(3), 7);
+  EXPECT_EQ(modbus::decode_input_block(old.data(), old.size()).history_slots, 0);
+  InputBlock deep = regs;
+  deep[6] = 513;
+  EXPECT_EQ(problem_of(deep),
+            "input register 6: a history of 513 cycles, at most 512 fit the "
+            "registers");
+}
+
+TEST(ModbusMap, HistorySlotsTileTheRingAfterTheCurrentBlock) {
+  EXPECT_EQ(modbus::history_slot_address(0, 512), 4096);
+  EXPECT_EQ(modbus::history_slot_address(1, 512), 4096 + 88);
+  EXPECT_EQ(modbus::history_slot_address(511, 512), 4096 + 88 * 511);
+  EXPECT_EQ(modbus::history_slot_address(512, 512), 4096);
+  // Across the u32 wrap the ring stays in step with a power-of-two depth.
+  EXPECT_EQ(modbus::history_slot_address(0xFFFFFFFFU, 512), 4096 + 88 * 511);
+  EXPECT_EQ(modbus::history_slot_address(7, 5), 4096 + 88 * 2);
+  // The whole ring fits the 16-bit register address space.
+  EXPECT_EQ(modbus::kHistoryEnd, 49152);
+  EXPECT_LE(modbus::kHistoryEnd, 65536);
+  EXPECT_GT(modbus::kHistoryAddress, modbus::kInputBlockRegisters);
+}
+
 TEST(ModbusEntries, SevenRegistersHighWordFirst) {
   const TransponderTable table = {{0x0102, -2, 0x00030004, 0x7FFF0000}};
   const std::vector<std::uint16_t> regs = modbus::encode_entries(table);

@@ -36,7 +36,8 @@ LPRCAL_FUZZ_TARGET(modbus_registers) {
         fuzz_check(r.distance_mm != lprcal::kNoDistance || r.error != 0,
                    "no valid range without a distance");
       }
-      const modbus::InputBlock again = modbus::encode_input_block(block.cycle, block.unit_time_ms);
+      const modbus::InputBlock again = modbus::encode_input_block(
+          block.cycle, block.unit_time_ms, static_cast<std::uint16_t>(block.history_slots));
       const modbus::DecodedBlock twice = modbus::decode_input_block(again.data(), again.size());
       fuzz_check(twice.kind == modbus::BlockKind::kCycle &&
                      twice.cycle.cycle == block.cycle.cycle &&

@@ -13,15 +13,15 @@
 //    recorder, the store, the control socket, the worker — carries the full
 //    load.
 //  - Modbus TCP with lpr-unit (here too): the input block carries at most
-//    16 ranges, and the client polls at most every 1 ms, so 100 Hz x 16
-//    transponders is played at a multiple a 1 ms poll can follow
-//    (LPRCAL_LOAD_MODBUS_SPEED, default 2: a cycle every 5 ms).
+//    16 ranges, so 100 Hz x 16 transponders at 20x. A poll every 1 ms sees
+//    only the newest cycle; the ones in between come from the unit's cycle
+//    history (docs/protocol.md), so none is lost.
 //  - SocketCAN with lpr-unit on vcan0 runs in the qemu VM (tests/vm), where
 //    this machine's lack of KVM makes it an emulated CPU: scripts/load-vm.sh.
 //
 // Environment: LPRCAL_LOAD_SECONDS (drive length, default 3600),
-// LPRCAL_LOAD_SPEED (default 20), LPRCAL_LOAD_MODBUS_SECONDS (default 120),
-// LPRCAL_LOAD_MODBUS_SPEED (default 2), LPRCAL_LOAD_COVERAGE_S (the live
+// LPRCAL_LOAD_SPEED (default 20), LPRCAL_LOAD_MODBUS_SECONDS (default 3600),
+// LPRCAL_LOAD_MODBUS_SPEED (default 20), LPRCAL_LOAD_COVERAGE_S (the live
 // coverage interval, default 0: off), LPRCAL_LOAD_REPORT (a file the
 // figures are appended to, as Markdown table rows), LPRCAL_LOAD_KEEP_LOGS (a
 // directory the daemon's log is copied to).
@@ -386,9 +386,9 @@ TEST_F(Load, CandumpReplay100HzTimes30TranspondersAt20x) {
   expect_within_limits(f, probe);
 }
 
-TEST_F(Load, ModbusTcp100HzTimes16TranspondersAtTheHighestMultipleItFollows) {
-  const double drive_s = env_number("LPRCAL_LOAD_MODBUS_SECONDS", 120);
-  const double speed = env_number("LPRCAL_LOAD_MODBUS_SPEED", 2);
+TEST_F(Load, ModbusTcp100HzTimes16TranspondersAt20x) {
+  const double drive_s = env_number("LPRCAL_LOAD_MODBUS_SECONDS", 3600);
+  const double speed = env_number("LPRCAL_LOAD_MODBUS_SPEED", 20);
   const auto count = static_cast<std::uint32_t>(drive_s / kCyclePeriodS);
   constexpr int kModbusTransponders = 16;  // the input block's limit
   {
@@ -421,14 +421,23 @@ TEST_F(Load, ModbusTcp100HzTimes16TranspondersAtTheHighestMultipleItFollows) {
   Probe probe(daemon.pid(), socket_);
   const double expected_s = drive_s / speed;
   nlohmann::json s;
-  // Done when the unit has played its last cycle (the daemon saw it, or
-  // counted it missed) and every received cycle is committed.
+  // Done when the unit has played its last cycle and the daemon, having
+  // received nothing new for half a second, has committed all it received.
+  std::uint64_t received_before = 0;
+  auto quiet_since = std::chrono::steady_clock::now();
   ASSERT_TRUE(testing::wait_until(
       [&] {
         s = status();
-        const std::uint64_t seen =
-            s["bus"].value("cycles", 0ULL) + s["bus"].value("missed_cycles", 0ULL);
-        return seen >= count && s["recording"].value("pending_cycles", 1) == 0;
+        const std::uint64_t received = s["bus"].value("cycles", 0ULL);
+        const auto now = std::chrono::steady_clock::now();
+        if (received != received_before) {
+          received_before = received;
+          quiet_since = now;
+        }
+        return testing::read_text(dir_.file("unit.log")).find("lpr-unit: played ") !=
+                   std::string::npos &&
+               s["recording"].value("pending_cycles", 1) == 0 &&
+               now - quiet_since >= milliseconds(500);
       },
       milliseconds(static_cast<long long>(expected_s * 1000 * 1.5) + 60000)))
       << s.dump() << testing::read_text(dir_.file("unit.log"));
@@ -445,12 +454,28 @@ TEST_F(Load, ModbusTcp100HzTimes16TranspondersAtTheHighestMultipleItFollows) {
   const Probe::Figures f = probe.figures();
   report("Modbus TCP, 100 Hz x 16, " + std::string(speed_text) + "x", f, wall_s, drive_s,
          drive->cycles, drive->ranges, drive->missed_cycles, drive->lost_ranges);
-  // Polling registers, a cycle the unit replaces before the next poll is
-  // missed: counted (never silently lost), and rare at this multiple. Every
-  // cycle the bus delivered is stored with all its ranges.
-  EXPECT_EQ(drive->cycles + drive->missed_cycles, static_cast<std::int64_t>(count));
-  EXPECT_EQ(drive->ranges, drive->cycles * kModbusTransponders);
-  EXPECT_LT(static_cast<double>(drive->missed_cycles), 0.02 * count);
+  std::printf("[   LOAD   ] Modbus: %llu of the cycles read from the unit's history\n",
+              s["bus"].value("late_cycles", 0ULL));
+  // Every cycle the unit played from the first one polled on (the unit
+  // starts playing as the client connects: the first poll may find cycle 2
+  // or 3 there) is stored, bit for bit, in order: the ones a poll came too
+  // late for were read from the unit's history.
+  const std::vector<CycleRecord> stored = store.load_cycles(1);
+  ASSERT_FALSE(stored.empty());
+  const std::uint32_t first = stored.front().cycle;
+  EXPECT_LE(first, 5u) << "the first cycles before the first poll";
+  EXPECT_EQ(stored.size(), count - (first - 1));
+  for (std::size_t i = 0; i < stored.size(); ++i) {
+    ASSERT_EQ(stored[i].cycle, first + i) << "at " << i;
+    ASSERT_EQ(stored[i].ranges, geometry_.cycle(stored[i].cycle, kModbusTransponders).ranges)
+        << "cycle " << stored[i].cycle;
+  }
+  EXPECT_EQ(drive->cycles, static_cast<std::int64_t>(stored.size()));
+  EXPECT_EQ(drive->ranges, static_cast<std::int64_t>(stored.size()) * kModbusTransponders);
+  EXPECT_EQ(drive->missed_cycles, 0);
+  EXPECT_EQ(drive->lost_ranges, 0);
+  // Kept up: the unit's hour took its 3 minutes, not more.
+  EXPECT_LT(wall_s, expected_s * 1.1 + 30.0);
   expect_within_limits(f, probe);
 }
 

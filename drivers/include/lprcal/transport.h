@@ -60,6 +60,7 @@ struct TransportStatus {
   std::uint64_t bus_errors = 0;         // CAN error frames, Modbus exceptions and timeouts
   std::uint64_t reopens = 0;            // times the link was re-established
   std::uint64_t unit_restarts = 0;      // cycle counter went backwards
+  std::uint64_t late_cycles = 0;        // Modbus: cycles read from the unit's history
   std::string last_error;               // most recent problem, one line ("" none)
 };
 
