@@ -358,11 +358,16 @@ TEST_F(Faults, ModbusPeerAnsweringGarbageOrNothingIsCountedAndSurvived) {
   ASSERT_TRUE(
       testing::wait_until([&] { return recorded_cycles() > after_garbage + 20; }, seconds(20)));
   wait_for_all_committed(seconds(120));
+  const nlohmann::json bus = status()["bus"];
   const testing::CommandResult stop = client({"record", "stop"});
   ASSERT_EQ(stop.exit_code, 0) << stop.err << stop.out;
   EXPECT_EQ(daemon.stop(), 0) << daemon_log();
   EXPECT_GE(unit_status().value("faults_fired", 0), 18);
-  expect_stored_as_played(database_, played_cycles(dir_.file("sim/drive.csv")));
+  // Not one cycle missed: what the failed polls did not see was read from
+  // the unit's cycle history once the link answered again.
+  EXPECT_GT(bus.value("late_cycles", 0), 0) << bus.dump();
+  EXPECT_EQ(bus.value("missed_cycles", -1), 0) << bus.dump();
+  expect_stored_as_played(database_, played_cycles(dir_.file("sim/drive.csv")), 0);
 }
 
 // --- the clocks ---------------------------------------------------------------

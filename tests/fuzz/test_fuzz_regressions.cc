@@ -70,7 +70,9 @@ std::size_t replay(const Target& target, const fs::path& dir) {
 class FuzzRegression : public ::testing::TestWithParam<Target> {};
 
 TEST_P(FuzzRegression, EveryRegressionInputIsHandledCleanly) {
-  replay(GetParam(), fs::path(LPRCAL_FUZZ_DIR) / "regressions" / GetParam().name);
+  if (replay(GetParam(), fs::path(LPRCAL_FUZZ_DIR) / "regressions" / GetParam().name) == 0) {
+    GTEST_SKIP() << "no crash found by fuzz_" << GetParam().name << " so far";
+  }
 }
 
 TEST_P(FuzzRegression, EverySeedIsHandledCleanly) {

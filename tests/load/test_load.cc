@@ -21,7 +21,9 @@
 //
 // Environment: LPRCAL_LOAD_SECONDS (drive length, default 3600),
 // LPRCAL_LOAD_SPEED (default 20), LPRCAL_LOAD_MODBUS_SECONDS (default 3600),
-// LPRCAL_LOAD_MODBUS_SPEED (default 20), LPRCAL_LOAD_COVERAGE_S (the live
+// LPRCAL_LOAD_MODBUS_SPEED (default 20), LPRCAL_LOAD_MODBUS_HISTORY (the
+// unit's --modbus-history, default 512; 0 shows what a unit without one
+// loses), LPRCAL_LOAD_COVERAGE_S (the live
 // coverage interval, default 0: off), LPRCAL_LOAD_REPORT (a file the
 // figures are appended to, as Markdown table rows), LPRCAL_LOAD_KEEP_LOGS (a
 // directory the daemon's log is copied to).
@@ -415,7 +417,9 @@ TEST_F(Load, ModbusTcp100HzTimes16TranspondersAt20x) {
   testing::ChildProcess unit(
       {kBin + "/lpr-unit", "serve", "--transport", "modbus-tcp", "--listen",
        "127.0.0.1:" + std::to_string(port), "--drive", dir_.file("drive.csv"), "--speed",
-       speed_text, "--table-store", dir_.file("unit-table.csv"), "--wait-for-client"},
+       speed_text, "--table-store", dir_.file("unit-table.csv"), "--wait-for-client",
+       "--modbus-history",
+       std::to_string(static_cast<int>(env_number("LPRCAL_LOAD_MODBUS_HISTORY", 512)))},
       dir_.file("unit.log"));
   const auto start = std::chrono::steady_clock::now();
   Probe probe(daemon.pid(), socket_);
