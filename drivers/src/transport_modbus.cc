@@ -469,7 +469,8 @@ class ModbusTransport final : public Transport {
       status_.last_error = name_ + ": " + block.problem;
       return;
     }
-    if (block.history_slots > 0 && !read_history(block.cycle.cycle, block.history_slots)) {
+    if (block.history_slots > 0 &&
+        !read_history(block.cycle.cycle, block.history_slots, rx_realtime, rx_monotonic)) {
       return;  // the next poll reads this cycle again and resumes the catch-up
     }
     accept(std::move(block.cycle), rx_realtime, rx_monotonic);
@@ -480,11 +481,14 @@ class ModbusTransport final : public Transport {
   // its history, oldest first (docs/protocol.md, "The cycle history"). A
   // slot that holds another cycle (the unit dropped that one, or this
   // client is more than the history behind) is left for accept() to count
-  // as missed. False when a read failed without an answer (timeout, broken
+  // as missed. A cycle read from the history is stamped with the receive
+  // time of the poll that found it missing: it was measured before that
+  // poll, and so the stamps stay in the cycles' order. False when a read
+  // failed without an answer (timeout, broken
   // reply, link lost): the current cycle then waits for the next poll, so
   // the catch-up resumes where it stopped. An exception is an answer: the
   // unit cannot serve that slot, and its cycle is counted as missed.
-  bool read_history(std::uint32_t current, int slots) {
+  bool read_history(std::uint32_t current, int slots, double rx_realtime, double rx_monotonic) {
     std::uint32_t last = 0;
     {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -509,8 +513,6 @@ class ModbusTransport final : public Transport {
       const int rc =
           modbus_read_input_registers(ctx_, address, modbus::kInputBlockRegisters, regs.data());
       const int error = errno;
-      const double rx_realtime = realtime_now_s();
-      const double rx_monotonic = monotonic_now_s();
       if (rc == -1) {
         note_failure("read input registers " + registers(address, modbus::kInputBlockRegisters) +
                          " (history of cycle " + std::to_string(wanted) + ")",
