@@ -1,5 +1,5 @@
 #pragma once
-// What the commissioning, fault and abuse tests share: lprcald, lpr-unit and the
+// What the commissioning, fault, abuse and load tests share: lprcald, lpr-unit and the
 // lprcal client run as real processes (tests/support/process.h), a config
 // written per test, lpr-unit's control socket, and the daemon's status.
 // Every wait has a deadline.
@@ -87,6 +87,26 @@ inline std::string remount_tmpfs(const std::string& dir, unsigned long flags,
   return "";
 }
 
+// lprcald with `config`, its log to `log`, once it answers `status` on
+// `socket` (a failure of the calling test, with the log, if it does not
+// within `ready_within`).
+inline testing::ChildProcess start_lprcald(const std::string& config, const std::string& log,
+                                           const std::string& socket,
+                                           milliseconds ready_within = seconds(20)) {
+  testing::ChildProcess daemon({kBin + "/lprcald", "--config", config}, log);
+  EXPECT_TRUE(testing::wait_until(
+      [&] {
+        try {
+          return control_request(socket, {{"cmd", "status"}}, 500).value("ok", false);
+        } catch (const std::exception&) {
+          return false;
+        }
+      },
+      ready_within))
+      << testing::read_text(log);
+  return daemon;
+}
+
 // A simulated site, lpr-unit playing its drive over Modbus TCP on loopback,
 // and lprcald recording it: the set-up of every test here.
 class DaemonHarness : public ::testing::Test {
@@ -151,19 +171,7 @@ class DaemonHarness : public ::testing::Test {
   }
 
   testing::ChildProcess start_daemon() {
-    testing::ChildProcess daemon({kBin + "/lprcald", "--config", dir_.file("lprcald.toml")},
-                                 dir_.file("daemon.log"));
-    EXPECT_TRUE(testing::wait_until(
-        [&] {
-          try {
-            return control_request(socket_, {{"cmd", "status"}}, 500).value("ok", false);
-          } catch (const std::exception&) {
-            return false;
-          }
-        },
-        seconds(20)))
-        << testing::read_text(dir_.file("daemon.log"));
-    return daemon;
+    return start_lprcald(dir_.file("lprcald.toml"), dir_.file("daemon.log"), socket_);
   }
 
   testing::CommandResult client(std::vector<std::string> args,

@@ -46,6 +46,7 @@
 
 #include "candump.h"
 #include "control_server.h"
+#include "daemon/daemon_harness.h"
 #include "lprcal/frames.h"
 #include "store.h"
 #include "support/process.h"
@@ -56,7 +57,7 @@ namespace {
 using std::chrono::milliseconds;
 using std::chrono::seconds;
 
-const std::string kBin = LPRCAL_BIN_DIR;
+using harness::kBin;
 constexpr double kCyclePeriodS = 0.01;  // 100 cycles/s
 constexpr int kTransponders = 30;
 
@@ -245,19 +246,23 @@ class Load : public ::testing::Test {
   }
 
   testing::ChildProcess start_daemon(milliseconds ready_within = seconds(20)) {
-    testing::ChildProcess daemon({kBin + "/lprcald", "--config", dir_.file("lprcald.toml")},
-                                 dir_.file("daemon.log"));
-    EXPECT_TRUE(testing::wait_until(
-        [&] {
-          try {
-            return control_request(socket_, {{"cmd", "status"}}, 500).value("ok", false);
-          } catch (const std::exception&) {
-            return false;
-          }
-        },
-        ready_within))
-        << testing::read_text(dir_.file("daemon.log"));
-    return daemon;
+    return harness::start_lprcald(dir_.file("lprcald.toml"), dir_.file("daemon.log"), socket_,
+                                  ready_within);
+  }
+
+  // Cycles 1..count of the drive as the drive CSV lpr-unit plays
+  // (docs/formats.md), `transponders` ranges each.
+  void write_drive_csv(std::uint32_t count, int transponders) {
+    std::FILE* csv = std::fopen(dir_.file("drive.csv").c_str(), "w");
+    ASSERT_NE(csv, nullptr);
+    std::fputs("cycle,transponder,range_m,time_s,level_db,error_code\n", csv);
+    for (std::uint32_t n = 1; n <= count; ++n) {
+      for (const RangeRecord& r : geometry_.cycle(n, transponders).ranges) {
+        std::fprintf(csv, "%u,%u,%.3f,%.3f,%d,0\n", n, r.transponder, r.distance_mm / 1000.0,
+                     n * kCyclePeriodS, r.level_db);
+      }
+    }
+    ASSERT_EQ(std::fclose(csv), 0);
   }
 
   nlohmann::json status() { return control_request(socket_, {{"cmd", "status"}}, 10000); }
@@ -393,19 +398,7 @@ TEST_F(Load, ModbusTcp100HzTimes16TranspondersAt20x) {
   const double speed = env_number("LPRCAL_LOAD_MODBUS_SPEED", 20);
   const auto count = static_cast<std::uint32_t>(drive_s / kCyclePeriodS);
   constexpr int kModbusTransponders = 16;  // the input block's limit
-  {
-    std::FILE* csv = std::fopen(dir_.file("drive.csv").c_str(), "w");
-    ASSERT_NE(csv, nullptr);
-    std::fputs("cycle,transponder,range_m,time_s,level_db,error_code\n", csv);
-    for (std::uint32_t n = 1; n <= count; ++n) {
-      const CycleRecord c = geometry_.cycle(n, kModbusTransponders);
-      for (const RangeRecord& r : c.ranges) {
-        std::fprintf(csv, "%u,%u,%.3f,%.3f,%d,0\n", n, r.transponder, r.distance_mm / 1000.0,
-                     n * kCyclePeriodS, r.level_db);
-      }
-    }
-    ASSERT_EQ(std::fclose(csv), 0);
-  }
+  ASSERT_NO_FATAL_FAILURE(write_drive_csv(count, kModbusTransponders));
   const int port = testing::free_tcp_port();
   write_config("kind = \"modbus-tcp\"\nmodbus_port = " + std::to_string(port) +
                "\npoll_interval_ms = 1\nreopen_min_ms = 20\n");
@@ -494,18 +487,7 @@ TEST_F(Load, SocketCanOnVcan100HzTimes30Transponders) {
   const double drive_s = env_number("LPRCAL_LOAD_CAN_SECONDS", 600);
   const double speed = env_number("LPRCAL_LOAD_CAN_SPEED", 20);
   const auto count = static_cast<std::uint32_t>(drive_s / kCyclePeriodS);
-  {
-    std::FILE* csv = std::fopen(dir_.file("drive.csv").c_str(), "w");
-    ASSERT_NE(csv, nullptr);
-    std::fputs("cycle,transponder,range_m,time_s,level_db,error_code\n", csv);
-    for (std::uint32_t n = 1; n <= count; ++n) {
-      for (const RangeRecord& r : geometry_.cycle(n, kTransponders).ranges) {
-        std::fprintf(csv, "%u,%u,%.3f,%.3f,%d,0\n", n, r.transponder, r.distance_mm / 1000.0,
-                     n * kCyclePeriodS, r.level_db);
-      }
-    }
-    ASSERT_EQ(std::fclose(csv), 0);
-  }
+  ASSERT_NO_FATAL_FAILURE(write_drive_csv(count, kTransponders));
   write_config("kind = \"socketcan\"\ncan_interface = \"vcan0\"\n");
   testing::ChildProcess daemon = start_daemon();
   ASSERT_TRUE(
