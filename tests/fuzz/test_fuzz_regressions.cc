@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,11 @@ struct Target {
   const char* name;
   Harness harness;
 };
+
+// The target's name in test listings, not its bytes.
+void PrintTo(const Target& target, std::ostream* out) {
+  *out << target.name;
+}
 
 #define LPRCAL_FUZZ_ENTRY(name) Target{#name, &name},
 const Target kTargets[] = {LPRCAL_FUZZ_TARGETS(LPRCAL_FUZZ_ENTRY)};
