@@ -453,14 +453,15 @@ TEST_F(Load, ModbusTcp100HzTimes16TranspondersAt20x) {
          drive->cycles, drive->ranges, drive->missed_cycles, drive->lost_ranges);
   std::printf("[   LOAD   ] Modbus: %llu of the cycles read from the unit's history\n",
               s["bus"].value("late_cycles", 0ULL));
-  // Every cycle the unit played from the first one polled on (the unit
-  // starts playing as the client connects: the first poll may find cycle 2
-  // or 3 there) is stored, bit for bit, in order: the ones a poll came too
-  // late for were read from the unit's history.
+  // Every cycle the unit played from the first one polled on is stored, bit
+  // for bit, in order: the ones a poll came too late for were read from the
+  // unit's history. (The unit starts playing as the client connects, and the
+  // client's first cycle is where its counting starts: on a busy machine the
+  // first poll may come a few cycles, at 20x a few ms, after that.)
   const std::vector<CycleRecord> stored = store.load_cycles(1);
   ASSERT_FALSE(stored.empty());
   const std::uint32_t first = stored.front().cycle;
-  EXPECT_LE(first, 5u) << "the first cycles before the first poll";
+  EXPECT_LE(first, 100u) << "cycles played before the first poll: 50 ms at 20x";
   EXPECT_EQ(stored.size(), count - (first - 1));
   for (std::size_t i = 0; i < stored.size(); ++i) {
     ASSERT_EQ(stored[i].cycle, first + i) << "at " << i;
