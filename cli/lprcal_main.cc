@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <string>
 #include <system_error>
 #include <utility>
@@ -26,6 +27,7 @@
 #include "lprcal/report.h"
 #include "lprcal/simulate.h"
 #include "lprcal/solve.h"
+#include "lprcal/trajectory.h"
 
 namespace {
 
@@ -45,6 +47,20 @@ struct SolveArguments {
   std::string loss = "cauchy";
   int threads = 0;
   bool quiet = false;
+  // Continuous time, odometry and the free frame (docs/solver.md).
+  std::string odometry;
+  bool odometry_start_only = false;
+  double knot_spacing_s = 0.0;
+  double odometry_distance_sigma_m = lprcal::TrajectoryOptions{}.odometry_distance_sigma_m;
+  double odometry_distance_sigma_fraction =
+      lprcal::TrajectoryOptions{}.odometry_distance_sigma_fraction;
+  double odometry_heading_sigma_rad = lprcal::TrajectoryOptions{}.odometry_heading_sigma_rad;
+  double odometry_heading_sigma_per_m = lprcal::TrajectoryOptions{}.odometry_heading_sigma_per_m;
+  std::string align;
+  std::string align_model = "rigid";
+  // Until the site file's [calibration] is read, the range corrections can be asked for here.
+  std::string range_offset;
+  bool range_scale = false;
 };
 
 struct SimulateArguments {
@@ -81,7 +97,38 @@ lprcal::SolveOptions solve_options(const SolveArguments& args) {
     options.loss = lprcal::Loss::kNone;
   }
   options.threads = args.threads;
+  options.trajectory.knot_spacing_s = args.knot_spacing_s;
+  options.trajectory.odometry_distance_sigma_m = args.odometry_distance_sigma_m;
+  options.trajectory.odometry_distance_sigma_fraction = args.odometry_distance_sigma_fraction;
+  options.trajectory.odometry_heading_sigma_rad = args.odometry_heading_sigma_rad;
+  options.trajectory.odometry_heading_sigma_per_m = args.odometry_heading_sigma_per_m;
+  options.trajectory.odometry_residuals = !args.odometry_start_only;
   return options;
+}
+
+// The site as solved: the file, with the range corrections the command line adds.
+lprcal::Site solve_site(const SolveArguments& args) {
+  lprcal::Site site = lprcal::read_site_toml(args.site);
+  if (args.range_scale) {
+    site.range_scale = true;
+  }
+  if (args.range_offset == "global") {
+    site.range_offset = lprcal::RangeOffsetModel::kGlobal;
+  } else if (args.range_offset == "per_transponder") {
+    site.range_offset = lprcal::RangeOffsetModel::kPerTransponder;
+  } else if (args.range_offset == "none") {
+    site.range_offset = lprcal::RangeOffsetModel::kNone;
+  }
+  return site;
+}
+
+// The survey's range corrections as the report shows them.
+std::vector<lprcal::RangeCorrection> report_corrections(const lprcal::Survey& survey) {
+  std::vector<lprcal::RangeCorrection> corrections;
+  for (const lprcal::RangeCalibrationResult& c : survey.range_calibration) {
+    corrections.push_back({c.name, c.scope, c.value, c.sigma, c.unit});
+  }
+  return corrections;
 }
 
 // The calibration report of an offline solve (docs/report.md).
@@ -106,6 +153,14 @@ std::string solve_report(const SolveArguments& args, const lprcal::Drive& drive,
   provenance.options =
       "objective " + args.objective + ", loss " + args.loss + ", threads " +
       (args.threads == 0 ? std::string("all cores") : std::to_string(args.threads));
+  if (!args.odometry.empty()) {
+    provenance.options +=
+        ", odometry " + args.odometry + (args.odometry_start_only ? " (start values only)" : "");
+  }
+  if (!survey.free_frame.empty()) {
+    provenance.options += "; " + survey.free_frame;
+  }
+  input.corrections = report_corrections(survey);
   provenance.solved_at = lprcal::report_utc_time(now);
   provenance.created_at = provenance.solved_at;
   return lprcal::render_report_html(input);
@@ -113,14 +168,48 @@ std::string solve_report(const SolveArguments& args, const lprcal::Drive& drive,
 
 int run_solve(const SolveArguments& args) {
   const lprcal::Drive drive = lprcal::read_drive_csv(args.drive);
-  const lprcal::Site site = lprcal::read_site_toml(args.site);
+  const lprcal::Site site = solve_site(args);
   // A bad previous table is bad input, found before minutes of solving, not after.
   const std::vector<lprcal::TransponderResult> previous =
       args.previous.empty() ? std::vector<lprcal::TransponderResult>{}
                             : lprcal::read_table_csv(args.previous);
-  const lprcal::Survey survey =
-      lprcal::solve(drive, site, solve_options(args), stderr_progress(args.quiet));
+  std::optional<lprcal::Odometry> odometry;
+  if (!args.odometry.empty()) {
+    odometry = lprcal::read_odometry_csv(args.odometry);
+  }
+  const std::vector<lprcal::AlignmentPoint> align_points =
+      args.align.empty() ? std::vector<lprcal::AlignmentPoint>{}
+                         : lprcal::read_alignment_csv(args.align);
+  lprcal::Survey survey = lprcal::solve(drive, site, odometry ? &*odometry : nullptr,
+                                        solve_options(args), stderr_progress(args.quiet));
   std::printf("%s\n", survey.summary.one_line().c_str());
+  for (const lprcal::RangeCalibrationResult& c : survey.range_calibration) {
+    std::printf("%s (%s): %.6f +- %.6f %s\n", c.name.c_str(), c.scope.c_str(), c.value, c.sigma,
+                c.unit.c_str());
+  }
+  if (!survey.free_frame.empty()) {
+    std::printf("frame: %s\n", survey.free_frame.c_str());
+  }
+  if (!args.align.empty() && survey.summary.usable()) {
+    if (survey.free_frame.empty()) {
+      throw lprcal::InputError("command line", 0, "--align",
+                               "the site's known coordinates fix the frame already");
+    }
+    const bool handedness_free = !odometry || args.odometry_start_only;
+    const lprcal::AlignmentResult alignment =
+        lprcal::align_survey(align_points,
+                             args.align_model == "helmert" ? lprcal::AlignmentModel::kHelmert
+                                                           : lprcal::AlignmentModel::kRigid,
+                             handedness_free, args.align, &survey);
+    std::printf(
+        "alignment to %s (%s): rotation %.6f rad, scale %.6f, shift %.4f %.4f m, rms %.4f m\n",
+        args.align.c_str(), args.align_model.c_str(), alignment.rotation_rad, alignment.scale,
+        alignment.tx_m, alignment.ty_m, alignment.rms_m);
+    for (const lprcal::AlignmentResidual& r : alignment.residuals) {
+      std::printf("  transponder %d: dx %+.4f m, dy %+.4f m, |d| %.4f m\n", r.id, r.dx_m, r.dy_m,
+                  std::hypot(r.dx_m, r.dy_m));
+    }
+  }
   if (!survey.summary.usable()) {
     // The report of a refused survey says why, with the drive's pictures;
     // it is written although the table is not.
@@ -242,6 +331,39 @@ int main(int argc, char** argv) {
   solve->add_option("--threads", solve_args.threads, "Worker threads (0: all cores)")
       ->check(CLI::Range(0, 64));
   solve->add_flag("--quiet", solve_args.quiet, "No progress lines on stderr");
+  solve->add_option("--odometry", solve_args.odometry,
+                    "Odometry CSV time_s,distance_m,heading_change_rad (docs/formats.md)");
+  solve->add_flag("--odometry-start-only", solve_args.odometry_start_only,
+                  "Use the odometry for the start values only, not in the solve");
+  solve
+      ->add_option("--knot-spacing", solve_args.knot_spacing_s,
+                   "Seconds between knots of the continuous path (0: from the data)")
+      ->check(CLI::NonNegativeNumber);
+  solve
+      ->add_option("--odometry-distance-sigma", solve_args.odometry_distance_sigma_m,
+                   "Odometry distance sigma per knot interval, metres")
+      ->check(CLI::PositiveNumber);
+  solve
+      ->add_option("--odometry-distance-fraction", solve_args.odometry_distance_sigma_fraction,
+                   "... plus this fraction of the distance")
+      ->check(CLI::NonNegativeNumber);
+  solve
+      ->add_option("--odometry-heading-sigma", solve_args.odometry_heading_sigma_rad,
+                   "Odometry heading-change sigma per knot interval, rad")
+      ->check(CLI::PositiveNumber);
+  solve
+      ->add_option("--odometry-heading-per-m", solve_args.odometry_heading_sigma_per_m,
+                   "... plus this many rad per metre travelled")
+      ->check(CLI::NonNegativeNumber);
+  solve->add_option("--align", solve_args.align,
+                    "Free frame: fit the result to surveyed points CSV transponder,x_m,y_m");
+  solve->add_option("--align-model", solve_args.align_model, "rigid or helmert")
+      ->check(CLI::IsMember({"rigid", "helmert"}));
+  solve
+      ->add_option("--range-offset", solve_args.range_offset,
+                   "Estimate a range offset: none, global or per_transponder")
+      ->check(CLI::IsMember({"none", "global", "per_transponder"}));
+  solve->add_flag("--range-scale", solve_args.range_scale, "Estimate one range scale factor");
 
   SimulateArguments sim_args;
   CLI::App* simulate = app.add_subcommand("simulate", "Write a simulated drive, site and truth");

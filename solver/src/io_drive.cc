@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <numbers>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -19,6 +20,7 @@
 #include "lprcal/error.h"
 #include "lprcal/io.h"
 #include "lprcal/survey.h"
+#include "lprcal/trajectory.h"
 
 namespace lprcal {
 namespace {
@@ -271,6 +273,8 @@ const std::string kUsed = "ranges_used";
 const std::string kRejected = "ranges_rejected";
 const std::string kRms = "rms_residual_m";
 const std::string kStatus = "status";
+const std::string kDistance = "distance_m";
+const std::string kHeadingChange = "heading_change_rad";
 
 }  // namespace
 
@@ -283,14 +287,18 @@ Drive parse_drive_csv(const std::string& text, const std::string& source_name) {
   const CsvHeader header(source_name, line);
   const std::size_t transponder_column = header.require(source_name, kTransponder);
   const std::size_t range_column = header.require(source_name, kRange);
-  const std::size_t cycle_column = header.require(source_name, kCycle);
-  const std::optional<std::size_t> time_column = header.index_of(kTime);
+  // Without a cycle column the drive is asynchronous: every range has its own
+  // instant, so time_s is then required.
+  const std::optional<std::size_t> cycle_column = header.index_of(kCycle);
+  const std::optional<std::size_t> time_column =
+      cycle_column ? header.index_of(kTime) : header.require(source_name, kTime);
   const std::optional<std::size_t> level_column = header.index_of(kLevel);
   const std::optional<std::size_t> error_code_column = header.index_of(kErrorCode);
 
   Drive drive;
   drive.source = source_name;
   drive.has_time = time_column.has_value();
+  drive.has_cycle = cycle_column.has_value();
   drive.has_level = level_column.has_value();
   drive.has_error_code = error_code_column.has_value();
 
@@ -300,7 +308,9 @@ Drive parse_drive_csv(const std::string& text, const std::string& source_name) {
   // Rehashing a growing map dominated the parse of long drives; the line
   // count is a cheap upper bound of the number of ranges.
   const auto line_count = static_cast<std::size_t>(std::count(text.begin(), text.end(), '\n'));
-  first_line.reserve(line_count + 1);
+  if (cycle_column) {
+    first_line.reserve(line_count + 1);
+  }
   drive.ranges.reserve(line_count + 1);
   CsvRow row(source_name, header);
   while (lines.next(&line)) {
@@ -308,10 +318,15 @@ Drive parse_drive_csv(const std::string& text, const std::string& source_name) {
     RangeMeasurement range;
     range.source_line = row.line();
     range.transponder = static_cast<int>(row.integer(transponder_column, kTransponder, 0, kMaxId));
-    range.cycle = row.integer(cycle_column, kCycle, std::numeric_limits<std::int64_t>::min(),
-                              std::numeric_limits<std::int64_t>::max());
-    if (time_column) {
-      range.time_s = row.finite_or_not_given(*time_column, kTime);
+    if (cycle_column) {
+      range.cycle = row.integer(*cycle_column, kCycle, std::numeric_limits<std::int64_t>::min(),
+                                std::numeric_limits<std::int64_t>::max());
+      if (time_column) {
+        range.time_s = row.finite_or_not_given(*time_column, kTime);
+      }
+    } else {
+      range.time_s = row.finite(*time_column, kTime);
+      range.cycle = static_cast<std::int64_t>(drive.ranges.size());
     }
     if (level_column) {
       range.level_db = row.finite_or_not_given(*level_column, kLevel);
@@ -330,17 +345,30 @@ Drive parse_drive_csv(const std::string& text, const std::string& source_name) {
       row.fail(kRange, "must be >= 0 m, got " + quoted(row.text(range_column)));
     }
 
-    const auto [it, inserted] =
-        first_line.try_emplace(CycleTransponder{range.cycle, range.transponder}, row.line());
-    if (!inserted) {
-      row.fail(kTransponder, "transponder " + std::to_string(range.transponder) +
-                                 " appears twice in cycle " + std::to_string(range.cycle) +
-                                 " (first on line " + std::to_string(it->second) + ")");
+    if (cycle_column) {
+      const auto [it, inserted] =
+          first_line.try_emplace(CycleTransponder{range.cycle, range.transponder}, row.line());
+      if (!inserted) {
+        row.fail(kTransponder, "transponder " + std::to_string(range.transponder) +
+                                   " appears twice in cycle " + std::to_string(range.cycle) +
+                                   " (first on line " + std::to_string(it->second) + ")");
+      }
     }
     drive.ranges.push_back(range);
   }
   if (drive.ranges.empty()) {
     throw InputError(source_name, 0, "", "drive has no ranges");
+  }
+  if (!drive.has_cycle) {
+    // Logs merged from several buffers jump back in time; the rows are
+    // genuine, so they are put in order rather than refused. Equal times keep
+    // their file order.
+    std::stable_sort(
+        drive.ranges.begin(), drive.ranges.end(),
+        [](const RangeMeasurement& a, const RangeMeasurement& b) { return a.time_s < b.time_s; });
+    for (std::size_t i = 0; i < drive.ranges.size(); ++i) {
+      drive.ranges[i].cycle = static_cast<std::int64_t>(i);
+    }
   }
   return drive;
 }
@@ -475,6 +503,96 @@ std::vector<TransponderResult> parse_table_csv(const std::string& text,
 
 std::vector<TransponderResult> read_table_csv(const std::string& path) {
   return parse_table_csv(read_file(path), path);
+}
+
+Odometry parse_odometry_csv(const std::string& text, const std::string& source_name) {
+  CsvLines lines(text);
+  CsvLine line;
+  if (!lines.next(&line)) {
+    throw InputError(source_name, 0, "", "odometry has no rows");
+  }
+  const CsvHeader header(source_name, line);
+  const std::size_t time_column = header.require(source_name, kTime);
+  const std::size_t distance_column = header.require(source_name, kDistance);
+  const std::size_t heading_column = header.require(source_name, kHeadingChange);
+  Odometry odometry;
+  odometry.source = source_name;
+  CsvRow row(source_name, header);
+  while (lines.next(&line)) {
+    row.assign(line);
+    OdometryStep step;
+    step.source_line = row.line();
+    step.time_s = row.finite(time_column, kTime);
+    step.distance_m = row.finite(distance_column, kDistance);
+    if (step.distance_m < 0.0) {
+      row.fail(kDistance, "must be >= 0 m, got " + quoted(row.text(distance_column)));
+    }
+    step.heading_change_rad = row.finite(heading_column, kHeadingChange);
+    // A step turns less than half a revolution; more is a unit mix-up (degrees).
+    if (std::abs(step.heading_change_rad) > std::numbers::pi) {
+      row.fail(kHeadingChange, "must be within +-pi rad, got " + quoted(row.text(heading_column)));
+    }
+    odometry.steps.push_back(step);
+  }
+  if (odometry.steps.empty()) {
+    throw InputError(source_name, 0, "", "odometry has no rows");
+  }
+  // Merged logs jump back in time; the rows are genuine, so they are sorted.
+  std::stable_sort(
+      odometry.steps.begin(), odometry.steps.end(),
+      [](const OdometryStep& a, const OdometryStep& b) { return a.time_s < b.time_s; });
+  for (std::size_t i = 1; i < odometry.steps.size(); ++i) {
+    if (odometry.steps[i].time_s == odometry.steps[i - 1].time_s) {
+      throw InputError(source_name, odometry.steps[i].source_line, kTime,
+                       "time appears twice (also on line " +
+                           std::to_string(odometry.steps[i - 1].source_line) +
+                           "): a step needs its own instant");
+    }
+  }
+  return odometry;
+}
+
+Odometry read_odometry_csv(const std::string& path) {
+  return parse_odometry_csv(read_file(path), path);
+}
+
+std::vector<AlignmentPoint> parse_alignment_csv(const std::string& text,
+                                                const std::string& source_name) {
+  CsvLines lines(text);
+  CsvLine line;
+  if (!lines.next(&line)) {
+    throw InputError(source_name, 0, "", "file has no points");
+  }
+  const CsvHeader header(source_name, line);
+  const std::size_t id_column = header.require(source_name, kTransponder);
+  const std::size_t x_column = header.require(source_name, kX);
+  const std::size_t y_column = header.require(source_name, kY);
+  std::vector<AlignmentPoint> points;
+  std::unordered_map<int, int> first_line;
+  CsvRow row(source_name, header);
+  while (lines.next(&line)) {
+    row.assign(line);
+    AlignmentPoint point;
+    point.source_line = row.line();
+    point.id = static_cast<int>(row.integer(id_column, kTransponder, 0, kMaxId));
+    point.x_m = row.finite(x_column, kX);
+    point.y_m = row.finite(y_column, kY);
+    const auto [it, inserted] = first_line.try_emplace(point.id, row.line());
+    if (!inserted) {
+      row.fail(kTransponder, "transponder " + std::to_string(point.id) +
+                                 " appears twice (first on line " + std::to_string(it->second) +
+                                 ")");
+    }
+    points.push_back(point);
+  }
+  if (points.empty()) {
+    throw InputError(source_name, 0, "", "file has no points");
+  }
+  return points;
+}
+
+std::vector<AlignmentPoint> read_alignment_csv(const std::string& path) {
+  return parse_alignment_csv(read_file(path), path);
 }
 
 }  // namespace lprcal

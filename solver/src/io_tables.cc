@@ -90,7 +90,8 @@ std::string format_trajectory_csv(const Survey& survey) {
 }
 
 std::string format_drive_csv(const Drive& drive) {
-  std::string out = "cycle,transponder,range_m";
+  // An asynchronous drive has no cycles: its ranges are ordered by time_s alone.
+  std::string out = drive.has_cycle ? "cycle,transponder,range_m" : "transponder,range_m";
   if (drive.has_time) {
     out += ",time_s";
   }
@@ -103,8 +104,10 @@ std::string format_drive_csv(const Drive& drive) {
   out += '\n';
   out.reserve(out.size() + drive.ranges.size() * 40);
   for (const RangeMeasurement& r : drive.ranges) {
-    append_integer(&out, r.cycle);
-    out += ',';
+    if (drive.has_cycle) {
+      append_integer(&out, r.cycle);
+      out += ',';
+    }
     append_integer(&out, r.transponder);
     out += ',';
     append_fixed(&out, r.range_m, kDriveRangeDecimals);

@@ -10,6 +10,7 @@
 #include <numeric>
 
 #include "block_system.h"
+#include "continuous_trajectory.h"
 #include "levenberg_marquardt.h"
 #include "lprcal/error.h"
 #include "multilateration.h"
@@ -352,10 +353,18 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
 
 Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
              const ProgressCallback& progress) {
+  return solve(drive, site, nullptr, options, progress);
+}
+
+Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
+             const SolveOptions& options, const ProgressCallback& progress) {
   const std::string invalid = options.validate();
   if (!invalid.empty()) {
     throw InputError("options", 0, invalid.substr(0, invalid.find(':')),
                      invalid.substr(invalid.find(':') + 2));
+  }
+  if (internal::use_continuous_solver(drive, odometry)) {
+    return internal::solve_continuous(drive, site, odometry, options, progress);
   }
   const auto started = std::chrono::steady_clock::now();
   const Problem problem = internal::build_problem(drive, site);

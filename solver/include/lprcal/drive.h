@@ -11,9 +11,12 @@ namespace lprcal {
 inline constexpr double kNotGiven = std::numeric_limits<double>::quiet_NaN();
 
 struct RangeMeasurement {
-  int transponder = 0;     // transponder id as the unit reports it
-  double range_m = 0.0;    // measured slant range, metres, > 0
-  std::int64_t cycle = 0;  // measurement cycle: one antenna position per cycle
+  int transponder = 0;   // transponder id as the unit reports it
+  double range_m = 0.0;  // measured slant range, metres, > 0
+  // Measurement cycle: one antenna position per cycle. In an asynchronous
+  // drive (no cycle column) every range is its own instant and `cycle` is its
+  // rank in time order.
+  std::int64_t cycle = 0;
   double time_s = kNotGiven;
   double level_db = kNotGiven;
   int error_code = 0;   // non-zero: the unit itself rejected this range
@@ -24,6 +27,9 @@ struct Drive {
   std::string source;  // file name the drive came from ("" if built in memory)
   std::vector<RangeMeasurement> ranges;
   bool has_time = false;
+  // false: asynchronous, every range has its own time_s (sorted by time) and
+  // the solver models the trajectory in continuous time (lprcal/trajectory.h).
+  bool has_cycle = true;
   bool has_level = false;
   bool has_error_code = false;
 };

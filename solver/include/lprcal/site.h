@@ -15,6 +15,9 @@ struct TransponderSpec {
   int source_line = 0;
 };
 
+// How the solver models constant range errors (antenna and cable delays).
+enum class RangeOffsetModel { kNone, kGlobal, kPerTransponder };
+
 struct Site {
   std::string source;  // file name ("" if built in memory)
   std::string name;
@@ -22,6 +25,9 @@ struct Site {
   double transponder_height_m = 0.0;  // default h
   double tolerance_m = 0.15;          // acceptance limit per transponder (95 % radius)
   double range_sigma_m = 0.03;        // range noise, 1 sigma
+  // [calibration] of the site file: range errors estimated as unknowns.
+  RangeOffsetModel range_offset = RangeOffsetModel::kNone;
+  bool range_scale = false;
   std::vector<TransponderSpec> transponders;
 
   const TransponderSpec* find(int id) const {

@@ -7,6 +7,7 @@
 #include "lprcal/drive.h"
 #include "lprcal/site.h"
 #include "lprcal/survey.h"
+#include "lprcal/trajectory.h"
 
 namespace lprcal {
 
@@ -37,6 +38,8 @@ struct SolveOptions {
   // Reduced systems with more free coordinates than this use CHOLMOD.
   int dense_limit = 600;
   int threads = 0;  // 0: hardware concurrency
+  // The continuous-time model of asynchronous drives and odometry.
+  TrajectoryOptions trajectory;
 
   // Empty if valid; otherwise "field: what is wrong".
   std::string validate() const;
@@ -48,7 +51,13 @@ using ProgressCallback = std::function<void(const std::string& stage, double fra
 // Validates the inputs against each other (throws InputError naming the site or
 // drive file), then runs the pipeline: start values, robust refinement,
 // outlier rejection, final refinement, covariance and status.
+// An asynchronous drive (no cycle column) is solved in continuous time
+// (lprcal/trajectory.h), as is any drive given with odometry.
 Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
              const ProgressCallback& progress = {});
+// With odometry (null: none): its steps enter as residuals between the knots
+// of the path and give the start values by dead reckoning.
+Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
+             const SolveOptions& options, const ProgressCallback& progress = {});
 
 }  // namespace lprcal

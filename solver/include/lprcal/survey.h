@@ -103,10 +103,23 @@ struct Summary {
   std::string one_line() const;
 };
 
+// An estimated range correction: measured = scale * true + offset.
+struct RangeCalibrationResult {
+  std::string name;   // "range offset" or "range scale"
+  std::string scope;  // "all transponders", "transponder 7", "drive 2"
+  double value = 0.0;
+  double sigma = 0.0;  // 1 sigma
+  std::string unit;    // "m" for offsets, "" for the scale factor
+};
+
 struct Survey {
   std::vector<TransponderResult> transponders;  // ordered by id
   std::vector<PositionResult> trajectory;       // ordered by cycle
   std::vector<RangeResult> ranges;              // one per range of the drive, in drive order
+  std::vector<RangeCalibrationResult> range_calibration;  // empty: none estimated
+  // Empty: the frame of the site's known coordinates. Otherwise how the free
+  // frame of a site without known coordinates was fixed (docs/solver.md).
+  std::string free_frame;
   Summary summary;
 };
 
