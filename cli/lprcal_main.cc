@@ -69,6 +69,7 @@ struct SimulateArguments {
   std::string out;
   double sigma = 0.03;
   double multipath = 0.05;
+  bool asynchronous = false;
 };
 
 // Prints stage progress once a solve has run for a while, so short runs stay quiet.
@@ -242,6 +243,7 @@ lprcal::Simulation run_simulation(const SimulateArguments& args) {
   options.seed = args.seed;
   options.range_sigma_m = args.sigma;
   options.multipath_fraction = args.multipath;
+  options.asynchronous = args.asynchronous;
   return lprcal::simulate(options);
 }
 
@@ -374,6 +376,8 @@ int main(int argc, char** argv) {
       ->required();
   simulate->add_option("--sigma", sim_args.sigma, "Range noise, metres")
       ->check(CLI::Range(0.0, 1.0));
+  simulate->add_flag("--asynchronous", sim_args.asynchronous,
+                     "Every range at its own instant, no cycle column (docs/simulator.md)");
   simulate->add_option("--multipath", sim_args.multipath, "Fraction of ranges in multipath bursts")
       ->check(CLI::Range(0.0, 0.5));
 

@@ -544,6 +544,98 @@ void move_to_stated_frame(const Model& model, bool mirror_allowed, Values* value
 
 }  // namespace
 
+// Start values of a drive without odometry: its ranges gathered into short
+// time bins that act as cycles, solved by the per-cycle pipeline; the knots
+// are then spaced evenly and placed on the binned path. The site's known
+// coordinates fix the frame (a free frame needs odometry).
+void binned_start(const Drive& drive, const Site& site, const SolveOptions& options,
+                  const std::vector<double>& gaps, Model* model, Values* values,
+                  std::vector<Vec2>* transponders) {
+  const std::string drive_name = name_of(drive.source, "drive");
+  // A bin holds about as many ranges as a polling cycle of a few transponders.
+  constexpr double kRangesPerBin = 5.0;
+  constexpr double kStartSigmaM = 0.25;
+  const double gap = std::max(median(gaps), 1e-6);
+  const double bin = kRangesPerBin * gap;
+  Drive binned;
+  binned.source = drive.source;
+  binned.has_time = true;
+  binned.has_level = drive.has_level;
+  binned.has_error_code = drive.has_error_code;
+  binned.has_cycle = true;
+  const double t0 = drive.ranges.front().time_s;
+  std::map<std::pair<std::int64_t, int>, int> seen;
+  for (const RangeMeasurement& r : drive.ranges) {
+    RangeMeasurement m = r;
+    m.cycle = static_cast<std::int64_t>(std::floor((r.time_s - t0) / bin));
+    // A bin of one cycle: the first range of each transponder; the time of a
+    // cycle is its first range's.
+    if (!seen.try_emplace({m.cycle, m.transponder}, 1).second) {
+      continue;
+    }
+    binned.ranges.push_back(m);
+  }
+  // The antenna moves within a bin, so its ranges disagree by more than their
+  // noise; the per-cycle start is told so.
+  Site start_site = site;
+  start_site.range_sigma_m = std::max(site.range_sigma_m, kStartSigmaM);
+  const Survey start = solve(binned, start_site, nullptr, options, {});
+  if (!start.summary.usable()) {
+    throw InputError(drive_name, 0, "time_s",
+                     "no start values for the asynchronous drive: its ranges gathered in bins of " +
+                         std::to_string(bin) + " s do not solve per cycle (" +
+                         start.summary.message + "); give --odometry");
+  }
+  transponders->assign(model->ids.size(), Vec2::Constant(kNotGiven));
+  for (const TransponderResult& row : start.transponders) {
+    const auto it = std::lower_bound(model->ids.begin(), model->ids.end(), row.id);
+    if (it != model->ids.end() && *it == row.id && std::isfinite(row.x_m)) {
+      (*transponders)[static_cast<std::size_t>(it - model->ids.begin())] = Vec2(row.x_m, row.y_m);
+    }
+  }
+  // Bin centres of the located cycles, and the speed along them.
+  std::vector<double> times;
+  std::vector<Vec2> points;
+  for (const PositionResult& p : start.trajectory) {
+    if (p.located) {
+      times.push_back(t0 + (static_cast<double>(p.cycle) + 0.5) * bin);
+      points.emplace_back(p.x_m, p.y_m);
+    }
+  }
+  if (times.size() < 2) {
+    throw InputError(drive_name, 0, "time_s",
+                     "no start values for the asynchronous drive: too few bins located");
+  }
+  std::vector<double> speeds;
+  for (std::size_t i = 1; i < times.size(); ++i) {
+    speeds.push_back((points[i] - points[i - 1]).norm() / (times[i] - times[i - 1]));
+  }
+  double spacing = model->options.knot_spacing_s;
+  if (spacing == 0.0) {
+    // A quarter metre of travel between knots, but at least two ranges each.
+    const double speed = median(speeds);
+    spacing = speed > 0.0 ? 0.25 / speed : bin;
+    spacing = std::max(spacing, 2.0 * gap);
+  }
+  model->knot_time =
+      choose_knots({}, drive.ranges.front().time_s, drive.ranges.back().time_s, spacing);
+  model->with_heading = false;
+  values->position.clear();
+  for (const double t : model->knot_time) {
+    const auto it = std::lower_bound(times.begin(), times.end(), t);
+    if (it == times.begin()) {
+      values->position.push_back(points.front());
+    } else if (it == times.end()) {
+      values->position.push_back(points.back());
+    } else {
+      const auto i = static_cast<std::size_t>(it - times.begin());
+      const double u = (t - times[i - 1]) / (times[i] - times[i - 1]);
+      values->position.push_back((1.0 - u) * points[i - 1] + u * points[i]);
+    }
+  }
+  values->heading.assign(model->knot_time.size(), 0.0);
+}
+
 Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* odometry,
                         const SolveOptions& options, const ProgressCallback& progress) {
   const auto started = std::chrono::steady_clock::now();
@@ -642,17 +734,6 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
                      "an asynchronous drive without odometry needs known coordinates for its "
                      "start values: give them, or --odometry");
   }
-  if (odometry == nullptr) {
-    throw InputError(drive_name, 0, "cycle",
-                     "an asynchronous drive without odometry is not supported yet: give "
-                     "--odometry or a drive with a cycle column");
-  }
-
-  // Knots on the odometry instants.
-  const std::vector<OdometryStep>& steps = odometry->steps;
-  if (steps.size() < 2) {
-    throw InputError(odometry->source, 0, "", "odometry needs at least two rows");
-  }
   std::vector<double> gaps;
   {
     std::vector<double> times;
@@ -666,64 +747,81 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
       gaps.push_back(times[i] - times[i - 1]);
     }
   }
-  std::vector<double> odometry_times;
-  std::vector<double> odometry_gaps;
-  double travelled = 0.0;
-  for (std::size_t i = 0; i < steps.size(); ++i) {
-    odometry_times.push_back(steps[i].time_s);
-    if (i > 0) {
-      odometry_gaps.push_back(steps[i].time_s - steps[i - 1].time_s);
-      travelled += steps[i].distance_m;
-    }
-  }
-  const double duration = steps.back().time_s - steps.front().time_s;
-  const double mean_speed = duration > 0.0 ? travelled / duration : 0.0;
-  double spacing = topt.knot_spacing_s;
-  if (spacing == 0.0) {
-    // One knot per range on average, but no knot interval longer than half a
-    // metre of travel, and no finer than the odometry itself.
-    spacing = median(gaps);
-    if (mean_speed > 0.0) {
-      spacing = std::min(spacing, 0.5 / mean_speed);
-    }
-    spacing = std::max(spacing, median(odometry_gaps));
-  }
-  model.knot_time = choose_knots(odometry_times, 0.0, 0.0, spacing);
-  model.with_heading = true;
-  const int num_k = model.num_knots();
-
-  // Odometry composed per knot interval; dead reckoning for the start.
   Values values;
-  values.position.assign(num_k, Vec2::Zero());
-  values.heading.assign(num_k, 0.0);
-  {
-    model.odometry.assign(num_k - 1, Relative{});
-    Vec2 p = Vec2::Zero();
-    double heading = 0.0;
-    int k = 0;
-    Vec2 knot_p = p;
-    double knot_heading = heading;
-    for (std::size_t i = 1; i < steps.size(); ++i) {
-      const OdometryStep& s = steps[i];
-      const double mid = heading + 0.5 * s.heading_change_rad;
-      p += s.distance_m * Vec2(std::cos(mid), std::sin(mid));
-      heading += s.heading_change_rad;
-      Relative& rel = model.odometry[k];
-      rel.distance += s.distance_m;
-      if (s.time_s >= model.knot_time[k + 1]) {
-        rel.translation = rotation(knot_heading).transpose() * (p - knot_p);
-        rel.heading_change = heading - knot_heading;
-        ++k;
-        values.position[k] = p;
-        values.heading[k] = heading;
-        knot_p = p;
-        knot_heading = heading;
-        if (k + 1 >= num_k) {
-          break;
+  // Transponders the start could not place (no odometry: the binned start
+  // left them unlocated); they stay out of the solve.
+  std::vector<char> placed(num_t, 1);
+  std::vector<Vec2> binned_transponders;
+  // Knots on the odometry instants.
+  if (odometry != nullptr) {
+    const std::vector<OdometryStep>& steps = odometry->steps;
+    if (steps.size() < 2) {
+      throw InputError(odometry->source, 0, "", "odometry needs at least two rows");
+    }
+    std::vector<double> odometry_times;
+    std::vector<double> odometry_gaps;
+    double travelled = 0.0;
+    for (std::size_t i = 0; i < steps.size(); ++i) {
+      odometry_times.push_back(steps[i].time_s);
+      if (i > 0) {
+        odometry_gaps.push_back(steps[i].time_s - steps[i - 1].time_s);
+        travelled += steps[i].distance_m;
+      }
+    }
+    const double duration = steps.back().time_s - steps.front().time_s;
+    const double mean_speed = duration > 0.0 ? travelled / duration : 0.0;
+    double spacing = topt.knot_spacing_s;
+    if (spacing == 0.0) {
+      // One knot per range on average, but no knot interval longer than half a
+      // metre of travel, and no finer than the odometry itself.
+      spacing = median(gaps);
+      if (mean_speed > 0.0) {
+        spacing = std::min(spacing, 0.5 / mean_speed);
+      }
+      spacing = std::max(spacing, median(odometry_gaps));
+    }
+    model.knot_time = choose_knots(odometry_times, 0.0, 0.0, spacing);
+    model.with_heading = true;
+    const int num_k = model.num_knots();
+
+    // Odometry composed per knot interval; dead reckoning for the start.
+    values.position.assign(num_k, Vec2::Zero());
+    values.heading.assign(num_k, 0.0);
+    {
+      model.odometry.assign(num_k - 1, Relative{});
+      Vec2 p = Vec2::Zero();
+      double heading = 0.0;
+      int k = 0;
+      Vec2 knot_p = p;
+      double knot_heading = heading;
+      for (std::size_t i = 1; i < steps.size(); ++i) {
+        const OdometryStep& s = steps[i];
+        const double mid = heading + 0.5 * s.heading_change_rad;
+        p += s.distance_m * Vec2(std::cos(mid), std::sin(mid));
+        heading += s.heading_change_rad;
+        Relative& rel = model.odometry[k];
+        rel.distance += s.distance_m;
+        if (s.time_s >= model.knot_time[k + 1]) {
+          rel.translation = rotation(knot_heading).transpose() * (p - knot_p);
+          rel.heading_change = heading - knot_heading;
+          ++k;
+          values.position[k] = p;
+          values.heading[k] = heading;
+          knot_p = p;
+          knot_heading = heading;
+          if (k + 1 >= num_k) {
+            break;
+          }
         }
       }
     }
+  } else {
+    binned_start(drive, site, options, gaps, &model, &values, &binned_transponders);
+    for (int t = 0; t < num_t; ++t) {
+      placed[t] = binned_transponders[t].allFinite() ? 1 : 0;
+    }
   }
+  const int num_k = model.num_knots();
   if (!use_odometry) {
     model.odometry.clear();  // the motion prior takes its place
     model.with_heading = false;
@@ -740,7 +838,7 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
       use[i] = RangeUse::kUnitError;
       continue;
     }
-    if (r.time_s < model.knot_time.front() || r.time_s > model.knot_time.back()) {
+    if (placed[t] == 0 || r.time_s < model.knot_time.front() || r.time_s > model.knot_time.back()) {
       continue;  // outside the odometry: no position to predict it from
     }
     const auto it = std::upper_bound(model.knot_time.begin(), model.knot_time.end(), r.time_s);
@@ -753,10 +851,6 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     o.dz = site.height_of(r.transponder) - site.antenna_height_m;
     o.knot = k;
     o.u = (r.time_s - model.knot_time[k]) / (model.knot_time[k + 1] - model.knot_time[k]);
-    if (std::abs(o.dz) > r.range_m) {
-      throw InputError(drive_name, r.source_line, "range_m",
-                       "range shorter than the height difference it must span");
-    }
     model.obs.push_back(o);
   }
 
@@ -772,6 +866,10 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     }
     for (int t = 0; t < num_t; ++t) {
       const double dz = site.height_of(model.ids[t]) - site.antenna_height_m;
+      if (odometry == nullptr) {
+        values.transponder[t] = placed[t] != 0 ? binned_transponders[t] : Vec2::Zero();
+        continue;
+      }
       if (!multilaterate(points[t], ranges[t], dz, std::max(model.loss_scale, 0.5),
                          &values.transponder[t])) {
         throw InputError(drive_name, 0, "transponder",
@@ -836,6 +934,10 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     }
   }
   for (int t = 0; t < num_t; ++t) {
+    if (placed[t] == 0) {
+      model.fixed[t] = {true, true};
+      model.held[t] = values.transponder[t];
+    }
     for (int c = 0; c < 2; ++c) {
       if (model.fixed[t][c]) {
         values.transponder[t](c) = model.held[t](c);
@@ -961,7 +1063,10 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     }
     row.x_m = values.transponder[t].x();
     row.y_m = values.transponder[t].y();
-    if (model.known_fully[t] != 0) {
+    if (placed[t] == 0 && model.known_fully[t] == 0) {
+      row.status = TransponderStatus::kUnobservable;
+      row.x_m = row.y_m = kNotGiven;
+    } else if (model.known_fully[t] != 0) {
       row.status = TransponderStatus::kKnown;
       row.sigma_x_m = row.sigma_y_m = row.cov_xy_m2 = row.error_radius95_m = 0.0;
     } else if (covariance_ok) {

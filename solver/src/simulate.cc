@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <map>
 #include <numeric>
 #include <random>
 #include <stdexcept>
@@ -642,6 +643,54 @@ void place_multipath_bursts(std::vector<Sighting>& sightings, std::size_t transp
 
 }  // namespace
 
+namespace {
+
+// A fully asynchronous log: the transponders of a cycle are polled one after
+// another across the cycle, each range taken where the antenna is at its own
+// instant, and the log has no cycle numbers. The range errors drawn for the
+// cycle (noise, multipath, outliers) are kept; only the geometry moves.
+void make_asynchronous(const Layout& layout, const std::vector<int>& ids, Simulation* sim) {
+  std::map<int, std::size_t> index_of;
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    index_of[ids[i]] = i;
+  }
+  auto true_range = [&](std::size_t t, double time_s) {
+    const Vec2 at = layout.path.at(layout.speed_mps * (time_s - 1.0 / layout.rate_hz));
+    const Vec2 d = layout.transponders[t].position - at;
+    const double dh = layout.antenna_height_m - layout.transponders[t].height_m;
+    return std::sqrt(d.x * d.x + d.y * d.y + dh * dh);
+  };
+  std::vector<RangeMeasurement>& ranges = sim->drive.ranges;
+  const double period = 1.0 / layout.rate_hz;
+  for (std::size_t begin = 0; begin < ranges.size();) {
+    std::size_t end = begin;
+    while (end < ranges.size() && ranges[end].cycle == ranges[begin].cycle) {
+      ++end;
+    }
+    const double slot = period / static_cast<double>(end - begin);
+    for (std::size_t i = begin; i < end; ++i) {
+      RangeMeasurement& m = ranges[i];
+      const std::size_t t = index_of.at(m.transponder);
+      const double cycle_time = m.time_s;
+      m.time_s = std::round((cycle_time + slot * static_cast<double>(i - begin)) * 1e4) / 1e4;
+      if (m.error_code == 0) {
+        m.range_m = std::max(
+            0.1, round_to_format(m.range_m + true_range(t, m.time_s) - true_range(t, cycle_time)));
+      }
+    }
+    begin = end;
+  }
+  std::stable_sort(
+      ranges.begin(), ranges.end(),
+      [](const RangeMeasurement& a, const RangeMeasurement& b) { return a.time_s < b.time_s; });
+  for (std::size_t i = 0; i < ranges.size(); ++i) {
+    ranges[i].cycle = static_cast<std::int64_t>(i);
+  }
+  sim->drive.has_cycle = false;
+}
+
+}  // namespace
+
 Simulation simulate(const SimulationOptions& options) {
   validate(options);
   Random layout_random(options.seed, options.kind, Stream::kLayout);
@@ -804,6 +853,9 @@ Simulation simulate(const SimulationOptions& options) {
     m.range_m = std::max(0.1, round_to_format(m.range_m));
     m.level_db = std::round(level * 10.0) / 10.0;
     drive.ranges.push_back(m);
+  }
+  if (options.asynchronous) {
+    make_asynchronous(layout, ids, &sim);
   }
   return sim;
 }

@@ -33,6 +33,9 @@ struct SimulationOptions {
   // frame including its mirror image. true: the paper's example, A fully and B, C by y only;
   // the mirror image about the vertical through A stays open (the solver rejects such a site).
   bool paper_known_coordinates = false;
+  // A fully asynchronous log (docs/simulator.md): every range at its own
+  // instant, polled one after another across the cycle, no cycle column.
+  bool asynchronous = false;
 };
 
 struct Simulation {
