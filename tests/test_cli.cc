@@ -400,6 +400,7 @@ class CliDriveInput : public CliTest {
       fields.erase(fields.begin() + column);
       line = JoinFields(fields);
     }
+    header_.erase(header_.begin() + column);
     WriteLines(drive_, lines_);
   }
 
@@ -422,8 +423,12 @@ TEST_F(CliDriveInput, MissingRangeColumn) {
 }
 
 TEST_F(CliDriveInput, MissingCycleColumn) {
+  // Without cycle but with time_s the drive is asynchronous; without both it is incomplete.
   ASSERT_NO_FATAL_FAILURE(DropColumn("cycle"));
-  ExpectBadInput(InputErrorLine(drive_, 1, "cycle", "required column is missing from the header"));
+  ASSERT_NO_FATAL_FAILURE(DropColumn("time_s"));
+  ExpectBadInput(InputErrorLine(drive_, 1, "cycle",
+                                "required column is missing from the header (an asynchronous "
+                                "drive gives time_s instead)"));
 }
 
 TEST_F(CliDriveInput, NonNumericRange) {

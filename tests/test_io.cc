@@ -223,8 +223,9 @@ TEST(IoDriveCsv, RejectsMissingRequiredColumn) {
                      "d.csv:2: field 'transponder': required column is missing from the header");
   EXPECT_INPUT_ERROR(parse_drive_csv("transponder,cycle\n2,3\n", "d.csv"), "d.csv", 1, "range_m",
                      "d.csv:1: field 'range_m': required column is missing from the header");
-  EXPECT_INPUT_ERROR(parse_drive_csv("transponder,range_m,time_s\n2,3,4\n", "d.csv"), "d.csv", 1,
-                     "cycle", "d.csv:1: field 'cycle': required column is missing from the header");
+  EXPECT_INPUT_ERROR(parse_drive_csv("transponder,range_m\n2,3\n", "d.csv"), "d.csv", 1, "cycle",
+                     "d.csv:1: field 'cycle': required column is missing from the header (an "
+                     "asynchronous drive gives time_s instead)");
 }
 
 TEST(IoDriveCsv, RejectsRowWithWrongNumberOfFields) {

@@ -290,8 +290,12 @@ Drive parse_drive_csv(const std::string& text, const std::string& source_name) {
   // Without a cycle column the drive is asynchronous: every range has its own
   // instant, so time_s is then required.
   const std::optional<std::size_t> cycle_column = header.index_of(kCycle);
-  const std::optional<std::size_t> time_column =
-      cycle_column ? header.index_of(kTime) : header.require(source_name, kTime);
+  const std::optional<std::size_t> time_column = header.index_of(kTime);
+  if (!cycle_column && !time_column) {
+    throw InputError(source_name, header.line(), kCycle,
+                     "required column is missing from the header (an asynchronous drive gives "
+                     "time_s instead)");
+  }
   const std::optional<std::size_t> level_column = header.index_of(kLevel);
   const std::optional<std::size_t> error_code_column = header.index_of(kErrorCode);
 
