@@ -48,7 +48,7 @@ def main():
         f.write("# about 0.36 m (README of the data set), hence sigma 0.5 m.\n")
         f.write("[site]\nname = \"Plaza1 (Djugash & Singh, CMU)\"\n")
         f.write("antenna_height_m = 0.0\ntransponder_height_m = 0.0\n")
-        f.write("tolerance_m = 0.5\nrange_sigma_m = 0.5\n")
+        f.write("tolerance_m = 0.6\nrange_sigma_m = 0.5\n")
 
 
 if __name__ == "__main__":

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Retakes the screenshot of the calibration report in docs/ (docs/report.md):
-# runs the browser test that renders the loop simulation's report in
-# chromium and copies the PNG it took to docs/report-loop.png. The test is
+# Retakes the screenshots of the calibration report in docs/ (docs/report.md):
+# runs the browser tests that render the loop simulation's report and the
+# Plaza1 validation's report in chromium and copies the PNGs they took to
+# docs/report-loop.png and docs/report-plaza1.png. The test is
 # the only source of the picture, so the docs show what the test checked.
 # Usage: update-report-screenshots.sh [BUILD_DIR]   (default: build)
 set -euo pipefail
@@ -14,7 +15,9 @@ if [ ! -x "$tests" ]; then
 fi
 # CI=true: without chromium the test fails rather than skips, so no stale
 # picture is copied.
-CI=true "$tests" --gtest_filter='ReportBrowser.LoopSimulationReport'
-shot="$build/tests/report/report-loop.png"
-cp "$shot" "$root/docs/report-loop.png"
-echo "update-report-screenshots: $shot -> docs/report-loop.png"
+CI=true "$tests" --gtest_filter='ReportBrowser.LoopSimulationReport:ReportBrowser.Plaza1ValidationReport'
+for name in report-loop report-plaza1; do
+  shot="$build/tests/report/$name.png"
+  cp "$shot" "$root/docs/$name.png"
+  echo "update-report-screenshots: $shot -> docs/$name.png"
+done

@@ -1108,14 +1108,33 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     survey.transponders.push_back(row);
   }
 
-  for (int k = 0; k < num_k; ++k) {
-    PositionResult p;
-    p.cycle = k;
-    p.time_s = model.knot_time[k];
-    p.x_m = values.position[k].x();
-    p.y_m = values.position[k].y();
-    p.located = true;
-    survey.trajectory.push_back(p);
+  // The trajectory at the drive's own instants (each range of an asynchronous
+  // drive, each cycle otherwise, at its first time), so that every consumer
+  // of a Survey finds the position of a range by its cycle. The knots are the
+  // model's, not the drive's.
+  {
+    std::map<std::int64_t, double> cycle_time;
+    for (const RangeMeasurement& r : drive.ranges) {
+      cycle_time.try_emplace(r.cycle, r.time_s);
+    }
+    for (const auto& [cycle, time] : cycle_time) {
+      PositionResult p;
+      p.cycle = cycle;
+      p.time_s = time;
+      if (time >= model.knot_time.front() && time <= model.knot_time.back()) {
+        const auto it = std::upper_bound(model.knot_time.begin(), model.knot_time.end(), time);
+        const int k = std::clamp(static_cast<int>(it - model.knot_time.begin()) - 1, 0, num_k - 2);
+        const double u =
+            (time - model.knot_time[k]) / (model.knot_time[k + 1] - model.knot_time[k]);
+        const Vec2 at = (1.0 - u) * values.position[k] + u * values.position[k + 1];
+        p.x_m = at.x();
+        p.y_m = at.y();
+        p.located = true;
+        ++summary.cycles_located;
+      }
+      survey.trajectory.push_back(p);
+    }
+    summary.cycles_total = static_cast<int>(cycle_time.size());
   }
   for (std::size_t i = 0; i < drive.ranges.size(); ++i) {
     RangeResult r;
@@ -1154,8 +1173,6 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
   summary.refine_seconds = refine_seconds;
   summary.ranges_total = static_cast<int>(drive.ranges.size());
   summary.ranges_used = total_used;
-  summary.cycles_total = num_k;
-  summary.cycles_located = num_k;
   summary.residual_rms_m = total_used > 0 ? std::sqrt(total_squares / total_used) : 0.0;
   summary.total_seconds = seconds_since(started);
   report("done", 1.0);

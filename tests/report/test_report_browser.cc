@@ -133,6 +133,29 @@ TEST_F(ReportBrowser, LoopSimulationReport) {
               rendered.screenshot_seconds, png.c_str());
 }
 
+// The real asynchronous Plaza1 drive (tests/data/plaza1) solved with its
+// odometry and the range scale, aligned to the surveyed tags; its screenshot
+// is docs/report-plaza1.png (scripts/update-report-screenshots.sh).
+TEST_F(ReportBrowser, Plaza1ValidationReport) {
+  REQUIRE_CHROMIUM(chromium_);
+  const std::string data = std::string(LPRCAL_SOURCE_DIR) + "/tests/data/plaza1";
+  const std::string html = dir_.file("plaza1.html");
+  const testing::CommandResult solve = testing::run_command(
+      {kBin + "/lprcal", "solve", "--drive", data + "/drive.csv", "--site", data + "/site.toml",
+       "--odometry", data + "/odometry.csv", "--range-scale", "--align", data + "/align.csv",
+       "--out", dir_.file("plaza1.csv"), "--report", html, "--quiet"},
+      seconds(120));
+  ASSERT_EQ(solve.exit_code, 0) << solve.out << solve.err;
+  const std::string png = kOutput + "/report-plaza1.png";
+  const Rendered rendered = expect_rendered(chromium_, html, png, 4, "PASS", 3000);
+  // The scale estimate is shown, and the ranges are plotted over time.
+  EXPECT_EQ(testing::count_of(rendered.dom, "range scale"), 1U);
+  EXPECT_GE(testing::count_of(rendered.dom, "time (s)"), 4U);
+  std::printf("plaza1 report: %ju bytes, screenshot %.2f s -> %s\n",
+              static_cast<std::uintmax_t>(std::filesystem::file_size(html)),
+              rendered.screenshot_seconds, png.c_str());
+}
+
 // On paper: the print stylesheet lays the report out on A4 pages.
 TEST_F(ReportBrowser, PrintsToPaper) {
   REQUIRE_CHROMIUM(chromium_);
