@@ -181,6 +181,14 @@ int run_solve(const SolveArguments& args) {
   const std::vector<lprcal::AlignmentPoint> align_points =
       args.align.empty() ? std::vector<lprcal::AlignmentPoint>{}
                          : lprcal::read_alignment_csv(args.align);
+  // Refused before minutes of solving: only a free frame can be aligned.
+  for (const lprcal::TransponderSpec& spec : site.transponders) {
+    if (!args.align.empty() && (spec.x_m || spec.y_m)) {
+      throw lprcal::InputError("command line", 0, "--align",
+                               "the site's known coordinates fix the frame already (" + args.site +
+                                   ", transponder " + std::to_string(spec.id) + ")");
+    }
+  }
   lprcal::Survey survey = lprcal::solve(drive, site, odometry ? &*odometry : nullptr,
                                         solve_options(args), stderr_progress(args.quiet));
   std::printf("%s\n", survey.summary.one_line().c_str());

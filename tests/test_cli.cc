@@ -852,6 +852,67 @@ TEST_F(CliSolve, SeedObjectiveMatchesTruth) {
   ExpectTableMatchesTruth();
 }
 
+// The real asynchronous Plaza1 drive through the command line: odometry,
+// the scale term, the free frame and its alignment (docs/validation.md).
+class CliPlaza1 : public CliTest {
+ protected:
+  std::string data(const std::string& name) const {
+    return std::string(LPRCAL_SOURCE_DIR) + "/tests/data/plaza1/" + name;
+  }
+};
+
+TEST_F(CliPlaza1, OdometryScaleAndAlignmentPrintTheFrameAndTheResiduals) {
+  const RunResult run =
+      Run({"solve", "--drive", data("drive.csv"), "--site", data("site.toml"), "--odometry",
+           data("odometry.csv"), "--range-scale", "--align", data("align.csv"), "--out", table_,
+           "--trajectory", trajectory_, "--quiet"});
+  ASSERT_EQ(run.status, kExitOk) << "stdout: " << run.out << "stderr: " << run.err;
+  EXPECT_NE(run.out.find("range scale (all transponders): 1.06"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("frame: free frame: transponder 0 at the origin, transponder 1 on the "
+                         "+x axis"),
+            std::string::npos)
+      << run.out;
+  EXPECT_NE(run.out.find("alignment to " + data("align.csv") + " (rigid)"), std::string::npos)
+      << run.out;
+  for (const char* tag : {"transponder 0:", "transponder 1:", "transponder 5:", "transponder 6:"}) {
+    EXPECT_NE(run.out.find(tag), std::string::npos) << tag;
+  }
+  // The table is in the surveyed points' frame: tag 0 near its surveyed (-46.6, 11.0).
+  const std::vector<std::string> lines = ReadLines(table_);
+  ASSERT_EQ(lines.size(), 5u);
+  const std::vector<std::string> fields = SplitFields(lines[1]);
+  double x = 0.0;
+  double y = 0.0;
+  ASSERT_TRUE(ParseNumber(fields[1], &x));
+  ASSERT_TRUE(ParseNumber(fields[2], &y));
+  EXPECT_LT(std::hypot(x + 46.623, y - 11.026), 0.3) << lines[1];
+  // One trajectory row per range, ordered by time.
+  EXPECT_EQ(ReadLines(trajectory_).size(), 3529u + 1u);
+}
+
+TEST_F(CliPlaza1, BadOdometryRowIsBadInputNamingFileLineAndField) {
+  const std::string odometry = (work_ / "odometry.csv").string();
+  WriteFile(odometry, "time_s,distance_m,heading_change_rad\n1.0,0.1,0\n1.2,-0.1,0\n");
+  const RunResult run = Run({"solve", "--drive", data("drive.csv"), "--site", data("site.toml"),
+                             "--odometry", odometry, "--out", table_, "--quiet"});
+  EXPECT_EQ(run.status, kExitBadInput);
+  EXPECT_NE(run.err.find(odometry + ":3: field 'distance_m': must be >= 0 m"), std::string::npos)
+      << run.err;
+  EXPECT_FALSE(fs::exists(table_));
+}
+
+TEST_F(CliPlaza1, AlignOnASiteWithKnownCoordinatesIsRefused) {
+  const std::string site = (work_ / "site.toml").string();
+  WriteFile(site, ReadFile(data("site.toml")) +
+                      "[[transponder]]\nid = 0\nx_m = 0.0\ny_m = 0.0\n[[transponder]]\nid = "
+                      "1\nx_m = 57.7\n[[transponder]]\nid = 5\ny_m = 48.0\n");
+  const RunResult run =
+      Run({"solve", "--drive", data("drive.csv"), "--site", site, "--odometry",
+           data("odometry.csv"), "--align", data("align.csv"), "--out", table_, "--quiet"});
+  EXPECT_EQ(run.status, kExitBadInput) << run.out << run.err;
+  EXPECT_NE(run.err.find("--align"), std::string::npos) << run.err;
+}
+
 class CliHelp : public CliTest {};
 
 TEST_F(CliHelp, TopLevelHelpExitsZero) {
