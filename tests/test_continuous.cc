@@ -365,6 +365,42 @@ TEST(ContinuousSolve, SimulatedAsynchronousHallWithoutOdometry) {
   EXPECT_LT(errors.max_m, 0.03);
 }
 
+// A drive with cycles and odometry goes to the continuous solver too; the
+// odometry here is the simulated path's own (exact) steps.
+TEST(ContinuousSolve, SimulatedHallWithCyclesAndOdometry) {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 2;
+  const Simulation simulation = simulate(options);
+  ASSERT_TRUE(simulation.drive.has_cycle);
+  Odometry odometry;
+  double previous_direction = 0.0;
+  for (std::size_t i = 0; i < simulation.truth_trajectory.size(); ++i) {
+    const TruePosition& p = simulation.truth_trajectory[i];
+    OdometryStep step;
+    step.time_s = p.time_s;
+    if (i > 0) {
+      const TruePosition& q = simulation.truth_trajectory[i - 1];
+      step.distance_m = std::hypot(p.x_m - q.x_m, p.y_m - q.y_m);
+      const double direction =
+          step.distance_m > 1e-6 ? std::atan2(p.y_m - q.y_m, p.x_m - q.x_m) : previous_direction;
+      step.heading_change_rad =
+          i > 1 ? std::remainder(direction - previous_direction, 2.0 * std::numbers::pi) : 0.0;
+      previous_direction = direction;
+    }
+    odometry.steps.push_back(step);
+  }
+  const Survey survey = solve(simulation.drive, simulation.site, &odometry, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  EXPECT_EQ(survey.summary.objective, "range, continuous time");
+  const testing::SurveyErrors errors = testing::survey_errors(survey, simulation);
+  EXPECT_EQ(errors.missing, 0);
+  EXPECT_LT(errors.rms_m, 0.01);
+  EXPECT_LT(errors.max_m, 0.03);
+  // One trajectory entry per cycle of the drive.
+  EXPECT_EQ(survey.trajectory.size(), simulation.truth_trajectory.size());
+}
+
 // ------------------------------------------------------------------ Plaza1
 
 struct Plaza1 {
