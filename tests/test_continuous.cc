@@ -328,6 +328,31 @@ TEST(ContinuousSolve, KnownCoordinatesFixTheFrameWithoutAlignment) {
   EXPECT_EQ(survey.transponders[0].status, TransponderStatus::kKnown);
 }
 
+TEST(ContinuousSolve, ATransponderWithTwoRangesIsUnobservableNotAnError) {
+  Synthetic s = MakeSynthetic(1.0, 0.0, /*known_coordinates=*/false);
+  for (int i = 0; i < 2; ++i) {
+    RangeMeasurement m = s.drive.ranges[static_cast<std::size_t>(100 + i)];
+    m.transponder = 9;
+    m.time_s += 0.001;
+    s.drive.ranges.insert(s.drive.ranges.begin() + 101 + i, m);
+  }
+  for (std::size_t i = 0; i < s.drive.ranges.size(); ++i) {
+    s.drive.ranges[i].cycle = static_cast<std::int64_t>(i);
+  }
+  const Survey survey = solve(s.drive, s.site, &s.odometry, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  ASSERT_EQ(survey.transponders.size(), 6u);
+  EXPECT_EQ(survey.transponders[5].id, 9);
+  EXPECT_EQ(survey.transponders[5].status, TransponderStatus::kUnobservable);
+  EXPECT_TRUE(std::isnan(survey.transponders[5].x_m));
+  EXPECT_EQ(survey.summary.transponders_unobservable, 1);
+  int not_located = 0;
+  for (const RangeResult& r : survey.ranges) {
+    not_located += r.transponder == 9 && r.use == RangeUse::kNotLocated ? 1 : 0;
+  }
+  EXPECT_EQ(not_located, 2);
+}
+
 TEST(ContinuousSolve, ScaleInAFreeFrameWithoutOdometryIsRefused) {
   Synthetic s = MakeSynthetic(1.0, 0.0, /*known_coordinates=*/false);
   s.site.range_scale = true;

@@ -162,14 +162,13 @@ int offset_index(const Model& model, int transponder) {
   return model.offset_model == RangeOffsetModel::kPerTransponder ? transponder : 0;
 }
 
-Vec2 interpolated(const Model& model, const Values& values, const RangeObs& o) {
-  (void)model;
+Vec2 interpolated(const Values& values, const RangeObs& o) {
   return (1.0 - o.u) * values.position[o.knot] + o.u * values.position[o.knot + 1];
 }
 
 // Measured minus predicted range, metres.
 double range_error(const Model& model, const Values& values, const RangeObs& o) {
-  const Vec2 d = values.transponder[o.transponder] - interpolated(model, values, o);
+  const Vec2 d = values.transponder[o.transponder] - interpolated(values, o);
   const double rho = std::sqrt(d.squaredNorm() + o.dz * o.dz);
   double predicted = values.scale * rho;
   if (!values.offset.empty()) {
@@ -222,7 +221,7 @@ class Builder {
       if (!o.allowed) {
         continue;
       }
-      const Vec2 p = interpolated(model_, values, o);
+      const Vec2 p = interpolated(values, o);
       const Vec2 d = values.transponder[o.transponder] - p;
       const double rho = std::sqrt(d.squaredNorm() + o.dz * o.dz);
       const double e = range_error(model_, values, o);  // measured - predicted
@@ -336,6 +335,24 @@ void apply_step(const Model& model, const Layout& layout, const Eigen::VectorXd&
   }
 }
 
+// Norm of the unknowns, for the relative step test.
+double norm_of(const Values& values) {
+  double sum = values.scale * values.scale;
+  for (const Vec2& p : values.position) {
+    sum += p.squaredNorm();
+  }
+  for (const Vec2& t : values.transponder) {
+    sum += t.squaredNorm();
+  }
+  for (const double h : values.heading) {
+    sum += h * h;
+  }
+  for (const double o : values.offset) {
+    sum += o * o;
+  }
+  return std::sqrt(sum);
+}
+
 struct LmOutcome {
   TerminationType termination = TerminationType::kNoConvergence;
   std::string message;
@@ -395,7 +412,8 @@ LmOutcome levenberg_marquardt(const Model& model, const Layout& layout, const So
       if (std::isfinite(trial_cost) && trial_cost <= cost) {
         const double decrease = cost - trial_cost;
         *values = trial;
-        const bool small_step = step.norm() <= options.parameter_tolerance * (1.0 + 1e3);
+        const bool small_step = step.norm() <= options.parameter_tolerance *
+                                                   (norm_of(*values) + options.parameter_tolerance);
         const bool small_decrease = decrease <= options.function_tolerance * cost + 1e-12;
         cost = builder.linearize(*values, &lin);
         lambda = std::max(lambda / 3.0, 1e-9);
@@ -510,12 +528,11 @@ std::vector<double> choose_knots(const std::vector<double>& candidate_times, dou
   return knots;
 }
 
-// Frame of a survey without known coordinates: the first transponder (by id)
-// at the origin, the second on +x. Returns the rigid motion that takes the
-// values there; `mirror` also reflects y (only where the handedness is free).
-void move_to_stated_frame(const Model& model, bool mirror_allowed, Values* values) {
-  const Vec2 origin = values->transponder[0];
-  const Vec2 axis = values->transponder[1] - origin;
+// Frame of a survey without known coordinates: transponder `gauge[0]` at the
+// origin, `gauge[1]` on +x; where the handedness is free, `gauge[2]` at y > 0.
+void move_to_stated_frame(const std::array<int, 3>& gauge, bool mirror_allowed, Values* values) {
+  const Vec2 origin = values->transponder[gauge[0]];
+  const Vec2 axis = values->transponder[gauge[1]] - origin;
   const double angle = std::atan2(axis.y(), axis.x());
   const Mat2 r = rotation(-angle);
   auto move = [&](const Vec2& p) -> Vec2 { return r * (p - origin); };
@@ -528,7 +545,7 @@ void move_to_stated_frame(const Model& model, bool mirror_allowed, Values* value
   for (double& h : values->heading) {
     h -= angle;
   }
-  if (mirror_allowed && values->transponder.size() > 2 && values->transponder[2].y() < 0.0) {
+  if (mirror_allowed && values->transponder[gauge[2]].y() < 0.0) {
     for (Vec2& p : values->position) {
       p.y() = -p.y();
     }
@@ -539,7 +556,6 @@ void move_to_stated_frame(const Model& model, bool mirror_allowed, Values* value
       h = -h;
     }
   }
-  (void)model;
 }
 
 }  // namespace
@@ -861,7 +877,7 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     std::vector<std::vector<Vec2>> points(num_t);
     std::vector<std::vector<double>> ranges(num_t);
     for (const RangeObs& o : model.obs) {
-      points[o.transponder].push_back(interpolated(model, values, o));
+      points[o.transponder].push_back(interpolated(values, o));
       ranges[o.transponder].push_back(o.range_m);
     }
     for (int t = 0; t < num_t; ++t) {
@@ -870,34 +886,48 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
         values.transponder[t] = placed[t] != 0 ? binned_transponders[t] : Vec2::Zero();
         continue;
       }
+      // Too few ranges, or all from one line: not located, and its ranges
+      // stay out of the solve.
       if (!multilaterate(points[t], ranges[t], dz, std::max(model.loss_scale, 0.5),
                          &values.transponder[t])) {
-        throw InputError(drive_name, 0, "transponder",
-                         "transponder " + std::to_string(model.ids[t]) +
-                             " is not determined by the dead-reckoned drive (too few ranges or "
-                             "all from one line)");
+        placed[t] = 0;
+        values.transponder[t] = Vec2::Zero();
       }
     }
+    model.obs.erase(std::remove_if(model.obs.begin(), model.obs.end(),
+                                   [&](const RangeObs& o) { return placed[o.transponder] == 0; }),
+                    model.obs.end());
   }
   std::string frame_statement;
   if (free_frame) {
-    // Gauge: first transponder at the origin, second on +x.
-    move_to_stated_frame(model, /*mirror_allowed=*/!use_odometry, &values);
-    model.fixed[0] = {true, true};
-    model.held[0] = Vec2::Zero();
-    model.fixed[1][1] = true;
-    model.held[1].y() = 0.0;
-    frame_statement = "free frame: transponder " + std::to_string(model.ids[0]) +
-                      " at the origin, transponder " + std::to_string(model.ids[1]) +
+    // Gauge: the first located transponder (by id) at the origin, the second on +x.
+    std::array<int, 3> gauge{};
+    int found = 0;
+    for (int t = 0; t < num_t && found < 3; ++t) {
+      if (placed[t] != 0) {
+        gauge[static_cast<std::size_t>(found++)] = t;
+      }
+    }
+    if (found < 3) {
+      throw InputError(drive_name, 0, "transponder",
+                       "a free frame needs three located transponders, the drive locates " +
+                           std::to_string(found));
+    }
+    move_to_stated_frame(gauge, /*mirror_allowed=*/!use_odometry, &values);
+    model.fixed[gauge[0]] = {true, true};
+    model.held[gauge[0]] = Vec2::Zero();
+    model.fixed[gauge[1]][1] = true;
+    model.held[gauge[1]].y() = 0.0;
+    frame_statement = "free frame: transponder " + std::to_string(model.ids[gauge[0]]) +
+                      " at the origin, transponder " + std::to_string(model.ids[gauge[1]]) +
                       " on the +x axis, ";
     frame_statement += use_odometry
                            ? "handedness from the odometry (counter-clockwise turns positive)"
-                           : "transponder " + std::to_string(model.ids[2]) + " at y > 0";
+                           : "transponder " + std::to_string(model.ids[gauge[2]]) + " at y > 0";
   } else {
     // Into the site frame: the rigid motion that best fits the known
     // coordinates (fully known transponders, and single known values on the
     // others through their start values).
-    Eigen::MatrixXd a(0, 4);
     std::vector<double> b;
     std::vector<Eigen::RowVector4d> rows;
     for (int t = 0; t < num_t; ++t) {
@@ -913,7 +943,7 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
         b.push_back(model.held[t].y());
       }
     }
-    a.resize(static_cast<int>(rows.size()), 4);
+    Eigen::MatrixXd a(static_cast<int>(rows.size()), 4);
     Eigen::VectorXd bv(static_cast<int>(rows.size()));
     for (std::size_t i = 0; i < rows.size(); ++i) {
       a.row(static_cast<int>(i)) = rows[i];
