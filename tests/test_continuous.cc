@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <functional>
+#include <map>
 #include <numbers>
 #include <random>
 #include <string>
@@ -317,6 +318,34 @@ TEST(ContinuousSolve, FreeFrameWithOdometryRecoversScaleOffsetAndPositions) {
             static_cast<int>(s.drive.ranges.size()));
   ASSERT_FALSE(survey.trajectory.empty());
   EXPECT_TRUE(std::isfinite(survey.trajectory.front().time_s));
+}
+
+TEST(ContinuousSolve, PerTransponderOffsetsAreRecoveredWithinTheirUncertainty) {
+  Synthetic s = MakeSynthetic(1.0, 0.0, /*known_coordinates=*/true);
+  const std::map<int, double> offsets = {{1, 0.3}, {2, -0.1}, {3, 0.0}, {4, 0.15}, {5, 0.5}};
+  for (RangeMeasurement& m : s.drive.ranges) {
+    m.range_m += offsets.at(m.transponder);
+  }
+  s.site.range_offset = RangeOffsetModel::kPerTransponder;
+  const Survey survey = solve(s.drive, s.site, &s.odometry, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  ASSERT_EQ(survey.range_calibration.size(), 5u);
+  for (const RangeCalibrationResult& c : survey.range_calibration) {
+    const int id = std::stoi(c.scope.substr(std::string("transponder ").size()));
+    EXPECT_EQ(c.unit, "m");
+    EXPECT_GT(c.sigma, 0.0);
+    EXPECT_LT(std::abs(c.value - offsets.at(id)), 3.0 * c.sigma)
+        << c.scope << ": " << c.value << " +- " << c.sigma;
+  }
+  // An offset per transponder trades with its distance, so the positions are
+  // less sure than with none; each error stays within its stated 95 % radius.
+  for (const TransponderResult& row : survey.transponders) {
+    if (row.status == TransponderStatus::kKnown) {
+      continue;
+    }
+    const AlignmentPoint& truth = s.truth[static_cast<std::size_t>(row.id - 1)];
+    EXPECT_LT(std::hypot(row.x_m - truth.x_m, row.y_m - truth.y_m), row.error_radius95_m) << row.id;
+  }
 }
 
 TEST(ContinuousSolve, KnownCoordinatesFixTheFrameWithoutAlignment) {
