@@ -908,6 +908,25 @@ void transponder_card(std::string& out, const Prepared& p, const Transponder& t)
   if (t.has_position()) {
     const double z = std::isfinite(t.result->z_m) ? t.result->z_m : p.site.height_of(t.id);
     const double dz = z - p.site.antenna_height_m;
+    // The estimated range corrections, so the curve is what the solve
+    // predicted: measured = scale * |T - B| + offset.
+    double scale = 1.0;
+    double offset = 0.0;
+    const std::string own_scope = "transponder " + std::to_string(t.id);
+    for (const RangeCorrection& c : p.in.corrections) {
+      if (c.scope != "all transponders" && c.scope != own_scope) {
+        continue;
+      }
+      if (c.name == "range scale") {
+        scale = c.value;
+      } else if (c.name == "range offset") {
+        offset = c.value;
+      }
+    }
+    // In an asynchronous drive every range is its own cycle, and the other
+    // transponders' ranges lie between two of this one's.
+    const int max_gap =
+        p.drive.has_cycle ? 5 : 5 * std::max<int>(1, static_cast<int>(p.transponders.size()));
     int last_cycle = std::numeric_limits<int>::min() / 2;
     int piece = 0;
     for (const std::size_t i : t.ranges) {
@@ -918,14 +937,14 @@ void transponder_card(std::string& out, const Prepared& p, const Transponder& t)
       }
       // A gap of more than a few cycles (out of sight, not located) breaks
       // the curve rather than bridging it with a straight line.
-      if (!curve_x.empty() && k - last_cycle > 5) {
+      if (!curve_x.empty() && k - last_cycle > max_gap) {
         ++piece;
       }
       last_cycle = k;
       const double ddx = t.result->x_m - b->x_m;
       const double ddy = t.result->y_m - b->y_m;
       curve_x.push_back(p.x_of_range(i));
-      curve_r.push_back(std::sqrt(ddx * ddx + ddy * ddy + dz * dz));
+      curve_r.push_back(scale * std::sqrt(ddx * ddx + ddy * ddy + dz * dz) + offset);
       curve_piece.push_back(piece);
     }
   }
@@ -1555,7 +1574,8 @@ std::string render_report_html(const ReportInput& input, const ReportOptions& op
       "(a range of 0 m sits on the bottom edge)</span>"
       "<span><i style=\"background:#c9c9c9\"></i>not located</span>"
       "<span><i style=\"background:#1f77d0;height:3px;border-radius:0;vertical-align:3px\">"
-      "</i>range predicted by the solved positions, |T \u2212 B| with the heights</span></p>"
+      "</i>range predicted by the solved positions, |T \u2212 B| with the heights "
+      "(times the range scale, plus the offset, where estimated)</span></p>"
       "<p class=\"caption\">Below each plot the residuals, measured \u2212 predicted, with "
       "\u00b13\u03c3 of the stated noise dashed; points beyond the frame sit on its edge. "
       "Long drives are thinned for drawing, keeping each pixel column's extremes.</p>";

@@ -149,7 +149,7 @@ TEST_F(ReportBrowser, Plaza1ValidationReport) {
   const std::string png = kOutput + "/report-plaza1.png";
   const Rendered rendered = expect_rendered(chromium_, html, png, 4, "PASS", 3000);
   // The scale estimate is shown, and the ranges are plotted over time.
-  EXPECT_EQ(testing::count_of(rendered.dom, "range scale"), 1U);
+  EXPECT_EQ(testing::count_of(rendered.dom, "<td>range scale</td><td>all transponders</td>"), 1U);
   EXPECT_GE(testing::count_of(rendered.dom, "time (s)"), 4U);
   std::printf("plaza1 report: %ju bytes, screenshot %.2f s -> %s\n",
               static_cast<std::uintmax_t>(std::filesystem::file_size(html)),
