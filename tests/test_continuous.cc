@@ -393,6 +393,15 @@ TEST(ContinuousSolve, ScaleInAFreeFrameWithoutOdometryIsRefused) {
                    "range_scale", "cannot be observed");
 }
 
+TEST(ContinuousSolve, OdometryWithADriveWithoutTimesIsRefused) {
+  Synthetic s = MakeSynthetic(1.0, 0.0, /*known_coordinates=*/true);
+  s.drive.has_cycle = true;
+  s.drive.has_time = false;
+  s.drive.source = "d.csv";
+  ExpectInputError([&] { solve(s.drive, s.site, &s.odometry, SolveOptions{}); }, "d.csv", 0,
+                   "time_s", "needs the time_s column");
+}
+
 TEST(ContinuousSolve, PartlyKnownFrameIsRefusedButNoneIsAFreeFrame) {
   Synthetic s = MakeSynthetic(1.0, 0.0, /*known_coordinates=*/false);
   s.site.transponders.push_back({1, 0.0, 0.0, std::nullopt, 4});
