@@ -93,7 +93,6 @@ struct RangeObs {
 };
 
 struct Model {
-  const Site* site = nullptr;
   std::vector<int> ids;                    // dense transponder -> id
   std::vector<std::array<bool, 2>> fixed;  // held coordinates (known or frame gauge)
   std::vector<Vec2> held;                  // values of held coordinates
@@ -675,7 +674,6 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
   report("start values", 0.0);
 
   Model model;
-  model.site = &site;
   model.sigma = site.range_sigma_m;
   model.loss_scale = options.loss_scale_sigmas * site.range_sigma_m;
   model.estimate_scale = site.range_scale;
@@ -684,7 +682,6 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
 
   // Transponders of the drive, dense by id.
   std::map<int, int> dense;
-  std::vector<int> flagged;
   for (const RangeMeasurement& r : drive.ranges) {
     if (!std::isfinite(r.time_s)) {
       throw InputError(drive_name, r.source_line, "time_s",
