@@ -28,6 +28,9 @@
 #include "objectives.h"
 #include "problem.h"
 #include "support/test_support.h"
+#ifdef LPRCAL_BENCH_HAVE_CERES
+#include "ceres_refine.h"
+#endif
 
 namespace lprcal {
 namespace {
@@ -284,6 +287,84 @@ void BM_SchurStep(benchmark::State& state, SiteKind kind, LinearSolverType type)
   state.SetLabel(solver.linear_solver_name());
 }
 
+#ifdef LPRCAL_BENCH_HAVE_CERES
+// lprcal against Ceres Solver in one run, interleaved so that the load of the
+// machine weighs on both alike: per iteration lprcal's whole solve from no
+// start values, lprcal's refinement from the oracle start and Ceres'
+// refinement from the same start (same residuals, loss and fixed coordinates).
+void BM_CompareCeres(benchmark::State& state, SiteKind kind, std::uint64_t seed, int threads,
+                     bool ceres_sparse) {
+  const Simulation& simulation = simulation_of(kind, seed);
+  const Oracle oracle = make_oracle(simulation);
+  const Problem& problem = oracle.problem;
+  const State start = perturbed(problem, oracle.truth);
+  const ActiveSet active = ActiveSet::from_state(problem, start, {}, /*fix_known=*/true);
+  const internal::RangeObjective objective(problem,
+                                           internal::RobustLoss{Loss::kCauchy, kCauchyScaleM});
+  SolveOptions solve_options;
+  solve_options.threads = threads;
+  internal::LmOptions lm;
+  lm.max_iterations = solve_options.max_iterations;
+  lm.function_tolerance = solve_options.function_tolerance;
+  lm.parameter_tolerance = solve_options.parameter_tolerance;
+  double total_s = 0.0;
+  double refine_s = 0.0;
+  double ceres_s = 0.0;
+  double ceres_build_s = 0.0;
+  Survey survey;
+  State lprcal_refined;
+  State ceres_refined;
+  internal::LmResult lm_result;
+  bench::CeresRefineResult ceres_result;
+  for (auto _ : state) {
+    auto begin = std::chrono::steady_clock::now();
+    survey = solve(simulation.drive, simulation.site, solve_options);
+    total_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+
+    lprcal_refined = start;
+    begin = std::chrono::steady_clock::now();
+    internal::SchurSolver solver(problem, active, solve_options.linear_solver,
+                                 solve_options.dense_limit, threads);
+    lm_result =
+        internal::levenberg_marquardt(problem, active, objective, solver, lm, &lprcal_refined);
+    refine_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+
+    ceres_refined = start;
+    ceres_result =
+        bench::ceres_refine(problem, active, kCauchyScaleM, ceres_sparse, &ceres_refined);
+    ceres_s += ceres_result.solve_seconds;
+    ceres_build_s += ceres_result.build_seconds;
+  }
+  const double runs = static_cast<double>(state.iterations());
+  const Errors errors = survey_errors(survey, simulation);
+  state.counters["lprcal_total_s"] = total_s / runs;
+  state.counters["lprcal_start_s"] = survey.summary.start_seconds;
+  state.counters["lprcal_refine_s"] = refine_s / runs;
+  state.counters["ceres_s"] = ceres_s / runs;
+  state.counters["ceres_build_s"] = ceres_build_s / runs;
+  state.counters["ceres_over_total"] = total_s > 0.0 ? ceres_s / total_s : 0.0;
+  state.counters["ceres_over_refine"] = refine_s > 0.0 ? ceres_s / refine_s : 0.0;
+  state.counters["lm_iterations"] = lm_result.iterations;
+  state.counters["ceres_iterations"] = ceres_result.iterations;
+  state.counters["start_rms_error_m"] = transponder_rms_error(problem, start, oracle.truth);
+  state.counters["rms_error_m"] = errors.rms_m;  // lprcal's whole solve
+  state.counters["max_error_m"] = errors.max_m;
+  state.counters["lprcal_refine_rms_error_m"] =
+      transponder_rms_error(problem, lprcal_refined, oracle.truth);
+  state.counters["ceres_rms_error_m"] = transponder_rms_error(problem, ceres_refined, oracle.truth);
+  state.counters["converged"] =
+      survey.summary.termination == TerminationType::kConvergence ? 1.0 : 0.0;
+  state.counters["ceres_converged"] = ceres_result.converged ? 1.0 : 0.0;
+  state.counters["cycles"] = problem.num_cycles();
+  state.counters["transponders"] = problem.num_transponders();
+  state.counters["observations"] = problem.num_obs();
+  state.counters["peak_rss_mb"] = peak_rss_mb();
+  state.SetLabel("lprcal " + std::string(to_string(survey.summary.termination)) + " " +
+                 survey.summary.linear_solver + "; ceres " + ceres_result.linear_solver + " " +
+                 ceres_result.report);
+}
+#endif
+
 struct Kind {
   SiteKind kind;
   std::uint64_t solve_seed;  // the loop's start values have failed on some seeds; 5 works
@@ -339,6 +420,14 @@ void register_benchmarks() {
           ->UseRealTime();
     }
   }
+#ifdef LPRCAL_BENCH_HAVE_CERES
+  // The paper's size: lprcal on one thread, as Ceres.
+  benchmark::RegisterBenchmark("BM_CompareCeres/loop/5", BM_CompareCeres, SiteKind::kLoop,
+                               std::uint64_t{5}, 1, false)
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime()
+      ->Iterations(3);
+#endif
 }
 
 }  // namespace

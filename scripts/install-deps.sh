@@ -13,6 +13,8 @@ packages=(
   # tests/systemd: systemd-analyze verify and security on the installed unit
   systemd
   libgtest-dev libgmock-dev libbenchmark-dev
+  # bench/: Ceres Solver, the yardstick of the benchmark only (the product never links it)
+  libceres-dev
   clang-format
   # scripts/fuzz.sh: libFuzzer targets (docs/reliability.md)
   clang libclang-rt-14-dev
