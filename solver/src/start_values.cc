@@ -296,7 +296,7 @@ Upgrade fit_upgrade(const Factorisation& f, Upgrade g, double* cost) {
 }
 
 bool factorize_block(const Problem& problem, const Visibility& visibility, const Block& block,
-                     double sigma, State* state) {
+                     State* state) {
   const int m = static_cast<int>(block.transponders.size());
   const int n = static_cast<int>(block.cycles.size());
   if (m < 3 || n < 6) {
@@ -431,7 +431,7 @@ BlockSolution solve_block_locally(const Problem& problem, const Visibility& visi
   BlockSolution solution;
   State& state = solution.state;
   state.resize(problem);
-  if (!factorize_block(problem, visibility, block, sigma, &state)) {
+  if (!factorize_block(problem, visibility, block, &state)) {
     return solution;
   }
   for (int t : block.transponders) {
