@@ -356,12 +356,25 @@ bool factorize_block(const Problem& problem, const Visibility& visibility, const
   constexpr std::size_t kRefinedStarts = 12;
   double best_cost = std::numeric_limits<double>::infinity();
   Upgrade best;
+  // Starts that end in the same basin end at the same cost; once three have
+  // reached the lowest one, the other starts are not tried (on the loop most
+  // blocks reach their minimum from the first three starts of twelve).
+  constexpr int kAgreeingStarts = 3;
+  int agreeing = 0;
   for (std::size_t s = 0; s < std::min(kRefinedStarts, starts.size()); ++s) {
     double cost = 0.0;
     const Upgrade g = fit_upgrade(f, starts[s].second, &cost);
+    if (std::abs(cost - best_cost) <= 1e-6 * best_cost) {
+      ++agreeing;
+    } else if (cost < best_cost) {
+      agreeing = 1;
+    }
     if (cost < best_cost) {
       best_cost = cost;
       best = g;
+    }
+    if (agreeing >= kAgreeingStarts) {
+      break;
     }
   }
   if (!std::isfinite(best_cost)) {
@@ -415,13 +428,13 @@ ActiveSet gauge_active_set(const Problem& problem, const State& state,
 
 LmResult refine(const Problem& problem, const State& shape, const std::vector<char>& allowed,
                 const std::array<int, 2>& gauge, double loss_scale, int max_iterations, int threads,
-                State* state) {
+                State* state, double function_tolerance = 1e-8) {
   const ActiveSet active = gauge_active_set(problem, shape, allowed, gauge);
   SchurSolver solver(problem, active, LinearSolverType::kAutomatic, 600, threads);
   RangeObjective objective(problem, RobustLoss{Loss::kCauchy, loss_scale});
   LmOptions options;
   options.max_iterations = max_iterations;
-  options.function_tolerance = 1e-8;
+  options.function_tolerance = function_tolerance;
   options.parameter_tolerance = 1e-8;
   return levenberg_marquardt(problem, active, objective, solver, options, state);
 }
@@ -766,6 +779,16 @@ class Grower {
     refine(problem_, state_, allowed_, gauge_, loss_.scale, max_iterations, threads_, &state_);
   }
 
+  // The refinements between growth rounds only steady what the next round
+  // builds on; the last digits of the cost are the final refinement's job.
+  // Their iterations over the whole drive were a fifth of the start's work.
+  void growth_refine() {
+    constexpr int kGrowthIterations = 12;
+    constexpr double kGrowthFunctionTolerance = 1e-6;
+    refine(problem_, state_, allowed_, gauge_, loss_.scale, kGrowthIterations, threads_, &state_,
+           kGrowthFunctionTolerance);
+  }
+
   // Located transponders seen in cycle k. One whose side is still undecided
   // (seen only from a straight stretch) is used only where the side does not
   // matter: near the line it was seen from, where both mirror images give
@@ -1069,7 +1092,7 @@ class Grower {
                                located_transponders() >= transponders_at_refine + 2;
       if (grew_enough || (!changed && (located_positions() != positions_at_refine ||
                                        located_transponders() != transponders_at_refine))) {
-        joint_refine(30);
+        growth_refine();
         for (int t = 0; t < p; ++t) {
           anchors_at_check_[t] = side_uncertain_[t] != 0 ? 0 : anchors_at_check_[t];
         }
