@@ -135,8 +135,10 @@ PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const 
                    int max_iterations, const Vec2& prior, double prior_weight) {
   PointFit fit;
   fit.point = start;
-  auto evaluate = [&](const Vec2& p, Mat2* h, Vec2* g) {
-    double cost = 0.0;
+  // The cost, and with h and g its Gauss-Newton Hessian and gradient; with_cost false skips
+  // the cost (known from the trial step that found the point).
+  auto evaluate = [&](const Vec2& p, Mat2* h, Vec2* g, bool with_cost = true) {
+    RhoSum rho(loss);
     if (h != nullptr) {
       h->setZero();
       g->setZero();
@@ -145,7 +147,9 @@ PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const 
       const Vec2 d = p - a.point;
       const double range = std::sqrt(d.squaredNorm() + a.dz * a.dz);
       const double e = range - a.range_m;
-      cost += 0.5 * loss.rho(e * e);
+      if (with_cost) {
+        rho.add(e * e);
+      }
       if (h != nullptr) {
         const double w = loss.weight(e * e);
         const Vec2 u = d / std::max(range, 1e-9);
@@ -153,6 +157,7 @@ PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const 
         *g += w * e * u;
       }
     }
+    double cost = 0.5 * rho.total();
     if (prior_weight > 0.0) {
       cost += 0.5 * prior_weight * (p - prior).squaredNorm();
       if (h != nullptr) {
@@ -178,7 +183,8 @@ PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const 
       if (std::isfinite(new_cost) && new_cost < cost) {
         const double decrease = cost - new_cost;
         fit.point = candidate;
-        cost = evaluate(fit.point, &h, &g);
+        evaluate(fit.point, &h, &g, /*with_cost=*/false);
+        cost = new_cost;
         lambda = std::max(lambda / 3.0, 1e-12);
         improved = true;
         if (step.norm() < 1e-7 || decrease < 1e-14 * (1.0 + cost)) {

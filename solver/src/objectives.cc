@@ -31,7 +31,7 @@ double RobustLoss::weight(double s) const {
 }
 
 double RangeObjective::cost(const State& state, const ActiveSet& active) const {
-  double total = 0.0;
+  RhoSum total(loss_);
   for (int k = 0; k < problem_.num_cycles(); ++k) {
     if (active.position_active[k] == 0) {
       continue;
@@ -42,10 +42,10 @@ double RangeObjective::cost(const State& state, const ActiveSet& active) const {
       }
       const Observation& obs = problem_.obs[o];
       const double e = predicted_range(problem_, state, obs, k) - obs.range_m;
-      total += loss_.rho(e * e);
+      total.add(e * e);
     }
   }
-  return 0.5 * total;
+  return 0.5 * total.total();
 }
 
 void RangeObjective::linearize(const State& state, const ActiveSet& active,
