@@ -502,8 +502,9 @@ TEST(ReducedSolverTest, DenseAndCholmodAgreeOnSimulatedSeedSite) {
 }
 
 TEST(SchurSolverTest, ThreadedReductionMatchesSerialAndReference) {
-  // From 50000 cycles on the reduction runs in per-thread partial sums (block_system.cc,
-  // kMinCyclesForThreads); the result must not depend on it (beyond rounding).
+  // From 20000 cycles on the reduction runs in per-thread partial sums on the solver's
+  // worker pool (block_system.cc, kMinCyclesForThreads); the result must not depend on it
+  // (beyond rounding), however often the pool is reused.
   const TestProblem test =
       make_problem({.transponders = 8, .cycles = 52000, .visible = 5, .noise_m = 0.02, .seed = 31});
   const Problem& problem = test.problem;
@@ -519,8 +520,36 @@ TEST(SchurSolverTest, ThreadedReductionMatchesSerialAndReference) {
     SchurSolver solver(problem, active, LinearSolverType::kDense, 600, threads);
     std::vector<Vec2> dT;
     std::vector<Vec2> dB;
-    ASSERT_TRUE(solver.solve(system, lambda, &dT, &dB));
-    EXPECT_LT(relative_error(concatenate(dT, dB), reference), 1e-9);
+    for (int repeat = 0; repeat < 3; ++repeat) {
+      ASSERT_TRUE(solver.solve(system, lambda, &dT, &dB));
+      EXPECT_LT(relative_error(concatenate(dT, dB), reference), 1e-9);
+    }
+  }
+}
+
+TEST(WorkerPoolTest, EveryIndexOnceOverManyRunsAndSizes) {
+  for (int threads : {1, 2, 3}) {
+    SCOPED_TRACE("threads " + std::to_string(threads));
+    internal::WorkerPool pool(threads);
+    EXPECT_EQ(pool.size(), threads);
+    for (int count : {0, 1, 2, 7, 1000, 20011}) {
+      std::vector<int> hits(static_cast<std::size_t>(count), 0);
+      std::vector<int> chunk_of_worker(static_cast<std::size_t>(threads), 0);
+      for (int run = 0; run < 20; ++run) {
+        pool.run(count, [&](int worker, int begin, int end) {
+          ++chunk_of_worker[static_cast<std::size_t>(worker)];
+          for (int i = begin; i < end; ++i) {
+            ++hits[static_cast<std::size_t>(i)];
+          }
+        });
+      }
+      for (int h : hits) {
+        ASSERT_EQ(h, 20);
+      }
+      for (int c : chunk_of_worker) {
+        EXPECT_EQ(c, 20);  // every worker took its chunk in every run
+      }
+    }
   }
 }
 

@@ -68,35 +68,96 @@ bool invert_spd(const Mat2& m, Mat2* inverse) {
   return true;
 }
 
-// Below this many cycles, starting and joining threads per reduction costs
-// more than it saves (measured: 2x slower full solves at 5000 cycles on two
-// cores); the benchmark's large sites are where the second core pays.
-constexpr int kMinCyclesForThreads = 50000;
+// Below this many cycles a second thread does not pay for its hand-over (at
+// the paper's 5 000 cycles a reduction is a few hundred microseconds).
+constexpr int kMinCyclesForThreads = 20000;
 
-template <typename Body>
-void parallel_for_chunks(int count, int threads, const Body& body) {
-  if (threads <= 1 || count < kMinCyclesForThreads) {
-    body(0, 0, count);
-    return;
+}  // namespace
+
+WorkerPool::WorkerPool(int threads) {
+  for (int w = 1; w < threads; ++w) {
+    workers_.emplace_back([this, w] { loop(w); });
   }
-  std::vector<std::thread> workers;
-  for (int w = 0; w < threads; ++w) {
-    const int begin = static_cast<int>(static_cast<long long>(count) * w / threads);
-    const int end = static_cast<int>(static_cast<long long>(count) * (w + 1) / threads);
-    workers.emplace_back([&body, w, begin, end] { body(w, begin, end); });
+}
+
+WorkerPool::~WorkerPool() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
   }
-  for (auto& worker : workers) {
+  start_.notify_all();
+  for (std::thread& worker : workers_) {
     worker.join();
   }
 }
 
-}  // namespace
+void WorkerPool::run(int count, const std::function<void(int, int, int)>& body) {
+  const int chunks = size();
+  if (chunks == 1) {
+    body(0, 0, count);
+    return;
+  }
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    body_ = &body;
+    count_ = count;
+    pending_ = chunks - 1;
+    ++generation_;
+  }
+  start_.notify_all();
+  body(0, 0, static_cast<int>(static_cast<long long>(count) / chunks));
+  std::unique_lock<std::mutex> lock(mutex_);
+  done_.wait(lock, [this] { return pending_ == 0; });
+  body_ = nullptr;
+}
+
+void WorkerPool::loop(int worker) {
+  long long seen = 0;
+  for (;;) {
+    const std::function<void(int, int, int)>* body = nullptr;
+    int count = 0;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      start_.wait(lock, [&] { return stop_ || generation_ != seen; });
+      if (stop_) {
+        return;
+      }
+      seen = generation_;
+      body = body_;
+      count = count_;
+    }
+    const int chunks = size();
+    const int begin = static_cast<int>(static_cast<long long>(count) * worker / chunks);
+    const int end = static_cast<int>(static_cast<long long>(count) * (worker + 1) / chunks);
+    (*body)(worker, begin, end);
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      --pending_;
+    }
+    done_.notify_one();
+  }
+}
+
+template <typename Body>
+void SchurSolver::for_cycles(const Body& body) {
+  const int n = problem_.num_cycles();
+  if (!pool_) {
+    body(0, 0, n);
+    return;
+  }
+  pool_->run(n, body);
+}
 
 SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, LinearSolverType type,
                          int dense_limit, int threads)
     : problem_(problem), active_(active) {
   threads_ = threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency());
   threads_ = std::clamp(threads_, 1, 64);
+  if (threads_ > 1 && problem.num_cycles() >= kMinCyclesForThreads) {
+    pool_ = std::make_unique<WorkerPool>(threads_);
+  } else {
+    threads_ = 1;
+  }
   const int p = problem.num_transponders();
   pair_slot_.assign(static_cast<std::size_t>(p) * p, -1);
   auto add_pair = [&](int i, int j) {
@@ -129,6 +190,39 @@ SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, Linear
     }
   }
   num_pairs_ = static_cast<int>(pair_of_slot_.size());
+  cycle_obs_begin_.assign(problem.num_cycles() + 1, 0);
+  cycle_pair_begin_.assign(problem.num_cycles() + 1, 0);
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    cycle_obs_begin_[k] = static_cast<int>(cycle_obs_.size());
+    cycle_pair_begin_[k] = static_cast<int>(cycle_pair_code_.size());
+    if (active.position_active[k] == 0) {
+      continue;
+    }
+    const std::size_t first = cycle_obs_.size();
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      if (active.obs_used[o] != 0) {
+        cycle_obs_.push_back(o);
+      }
+    }
+    const int count = static_cast<int>(cycle_obs_.size() - first);
+    max_cycle_obs_ = std::max(max_cycle_obs_, count);
+    for (int a = 0; a < count; ++a) {
+      const int ta = problem.obs[cycle_obs_[first + a]].transponder;
+      for (int b = a; b < count; ++b) {
+        const int tb = problem.obs[cycle_obs_[first + b]].transponder;
+        const int i = std::min(ta, tb);
+        const int j = std::max(ta, tb);
+        const int kind = ta == tb ? (a != b ? 2 : 0) : (ta < tb ? 0 : 1);
+        cycle_pair_code_.push_back(pair_slot_[static_cast<std::size_t>(i) * p + j] * 4 + kind);
+      }
+    }
+  }
+  cycle_obs_begin_[problem.num_cycles()] = static_cast<int>(cycle_obs_.size());
+  cycle_pair_begin_[problem.num_cycles()] = static_cast<int>(cycle_pair_code_.size());
+  partial_blocks_.resize(threads_);
+  partial_rhs_.resize(threads_);
+  partial_wc_.assign(threads_, std::vector<Mat2>(max_cycle_obs_));
+  worker_ok_.assign(threads_, 1);
   const int free_coordinates = static_cast<int>(
       std::count(active.transponder_free.begin(), active.transponder_free.end(), 1));
   bool use_dense = type == LinearSolverType::kDense;
@@ -151,17 +245,13 @@ bool SchurSolver::reduce(const BlockSystem& system, double lambda) {
   position_inverse_.resize(n);
 
   // Each worker accumulates into its own blocks; summed afterwards, so no locks.
-  const int workers = (threads_ > 1 && n >= kMinCyclesForThreads) ? threads_ : 1;
-  std::vector<std::vector<Mat2>> partial_blocks(workers);
-  std::vector<std::vector<Vec2>> partial_rhs(workers);
-  std::vector<char> worker_ok(workers, 1);
-  parallel_for_chunks(n, workers, [&](int w, int begin, int end) {
-    std::vector<Mat2>& blocks = partial_blocks[w];
-    std::vector<Vec2>& rhs = partial_rhs[w];
+  std::fill(worker_ok_.begin(), worker_ok_.end(), 1);
+  for_cycles([&](int w, int begin, int end) {
+    std::vector<Mat2>& blocks = partial_blocks_[w];
+    std::vector<Vec2>& rhs = partial_rhs_[w];
     blocks.assign(num_pairs_, Mat2::Zero());
     rhs.assign(p, Vec2::Zero());
-    std::vector<Mat2> wc;  // W_o C_k^-1 of the cycle's used observations
-    std::vector<int> ts;
+    std::vector<Mat2>& wc = partial_wc_[w];  // W_o C_k^-1 of the cycle's used observations
     for (int k = begin; k < end; ++k) {
       if (active_.position_active[k] == 0) {
         continue;
@@ -173,53 +263,53 @@ bool SchurSolver::reduce(const BlockSystem& system, double lambda) {
         // 1e-9 I), which the gain ratio of the caller then judges like any step.
         if (!invert_spd(damped(system.bb[k], std::max(lambda, 1e-8)) + Mat2::Identity() * 1e-9,
                         &inverse)) {
-          worker_ok[w] = 0;
+          worker_ok_[w] = 0;
           return;
         }
       }
       position_inverse_[k] = inverse;
       const Vec2 cinv_gb = inverse * system.gb[k];
-      wc.clear();
-      ts.clear();
-      for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
-        if (active_.obs_used[o] == 0) {
-          continue;
-        }
-        const int t = problem_.obs[o].transponder;
-        // rhs_t = -g_t + W C^-1 g_b, S -= W C^-1 W^T
-        rhs[t] += system.tb[o] * cinv_gb;
-        wc.push_back(system.tb[o] * inverse);
-        ts.push_back(o);
-      }
-      const int count = static_cast<int>(ts.size());
+      const int* used = cycle_obs_.data() + cycle_obs_begin_[k];
+      const int count = cycle_obs_begin_[k + 1] - cycle_obs_begin_[k];
       for (int a = 0; a < count; ++a) {
-        const int ta = problem_.obs[ts[a]].transponder;
-        for (int b = a; b < count; ++b) {
-          const int tb = problem_.obs[ts[b]].transponder;
-          const Mat2 product = wc[a] * system.tb[ts[b]].transpose();
-          if (ta <= tb) {
-            blocks[pair_slot_[static_cast<std::size_t>(ta) * p + tb]] -=
-                (ta == tb && a != b) ? Mat2(product + product.transpose()) : product;
-          } else {
-            blocks[pair_slot_[static_cast<std::size_t>(tb) * p + ta]] -= product.transpose();
+        // rhs_t = -g_t + W C^-1 g_b, S -= W C^-1 W^T
+        const Mat2& w_o = system.tb[used[a]];
+        rhs[problem_.obs[used[a]].transponder] += w_o * cinv_gb;
+        wc[a] = w_o * inverse;
+      }
+      const int* code = cycle_pair_code_.data() + cycle_pair_begin_[k];
+      for (int a = 0; a < count; ++a) {
+        for (int b = a; b < count; ++b, ++code) {
+          const Mat2 product = wc[a] * system.tb[used[b]].transpose();
+          Mat2& block = blocks[*code >> 2];
+          switch (*code & 3) {
+            case 0:
+              block -= product;
+              break;
+            case 1:
+              block -= product.transpose();
+              break;
+            default:
+              block -= product + product.transpose();
+              break;
           }
         }
       }
     }
   });
-  for (char ok : worker_ok) {
+  for (char ok : worker_ok_) {
     if (ok == 0) {
       return false;
     }
   }
-  blocks_ = std::move(partial_blocks[0]);
-  rhs_ = std::move(partial_rhs[0]);
-  for (int w = 1; w < workers; ++w) {
+  blocks_.swap(partial_blocks_[0]);
+  rhs_.swap(partial_rhs_[0]);
+  for (int w = 1; w < threads_; ++w) {
     for (int s = 0; s < num_pairs_; ++s) {
-      blocks_[s] += partial_blocks[w][s];
+      blocks_[s] += partial_blocks_[w][s];
     }
     for (int t = 0; t < p; ++t) {
-      rhs_[t] += partial_rhs[w][t];
+      rhs_[t] += partial_rhs_[w][t];
     }
   }
   for (int t = 0; t < p; ++t) {
@@ -256,12 +346,12 @@ bool SchurSolver::solve(const BlockSystem& system, double lambda, std::vector<Ve
   if (!reduce(system, lambda) || !reduced_->factorize(blocks_)) {
     return false;
   }
-  Eigen::MatrixXd rhs(2 * p, 1);
+  rhs_matrix_.resize(2 * p, 1);
   for (int t = 0; t < p; ++t) {
-    rhs.block<2, 1>(2 * t, 0) = rhs_[t];
+    rhs_matrix_.block<2, 1>(2 * t, 0) = rhs_[t];
   }
-  Eigen::MatrixXd x;
-  reduced_->solve(rhs, &x);
+  Eigen::MatrixXd& x = solution_;
+  reduced_->solve(rhs_matrix_, &x);
   if (!x.allFinite()) {
     return false;
   }
@@ -272,16 +362,15 @@ bool SchurSolver::solve(const BlockSystem& system, double lambda, std::vector<Ve
     }
   }
   dB->assign(n, Vec2::Zero());
-  parallel_for_chunks(n, threads_, [&](int, int begin, int end) {
+  for_cycles([&](int, int begin, int end) {
     for (int k = begin; k < end; ++k) {
       if (active_.position_active[k] == 0) {
         continue;
       }
       Vec2 r = -system.gb[k];
-      for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
-        if (active_.obs_used[o] != 0) {
-          r -= system.tb[o].transpose() * (*dT)[problem_.obs[o].transponder];
-        }
+      for (int i = cycle_obs_begin_[k]; i < cycle_obs_begin_[k + 1]; ++i) {
+        const int o = cycle_obs_[i];
+        r -= system.tb[o].transpose() * (*dT)[problem_.obs[o].transponder];
       }
       (*dB)[k] = position_inverse_[k] * r;
     }

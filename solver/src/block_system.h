@@ -5,8 +5,12 @@
 // SchurSolver eliminates the positions (2x2 blocks, one per cycle) and solves
 // the reduced 2p x 2p system for the transponders, dense or with CHOLMOD.
 
+#include <condition_variable>
+#include <functional>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "lprcal/solve.h"
@@ -40,6 +44,35 @@ struct ActiveSet {
 
 class ReducedSystemSolver;
 
+// Threads kept for the life of a SchurSolver: the per-cycle loops of every LM
+// iteration are split over them without starting a thread each time (a fresh
+// std::thread per reduction made two cores slower than one).
+class WorkerPool {
+ public:
+  explicit WorkerPool(int threads);
+  ~WorkerPool();
+  WorkerPool(const WorkerPool&) = delete;
+  WorkerPool& operator=(const WorkerPool&) = delete;
+
+  int size() const { return static_cast<int>(workers_.size()) + 1; }
+  // Runs body(worker, begin, end) over [0, count) in size() chunks; the calling
+  // thread takes chunk 0. Returns when all chunks are done.
+  void run(int count, const std::function<void(int, int, int)>& body);
+
+ private:
+  void loop(int worker);
+
+  std::vector<std::thread> workers_;
+  std::mutex mutex_;
+  std::condition_variable start_;
+  std::condition_variable done_;
+  const std::function<void(int, int, int)>* body_ = nullptr;
+  int count_ = 0;
+  long long generation_ = 0;
+  int pending_ = 0;
+  bool stop_ = false;
+};
+
 class SchurSolver {
  public:
   SchurSolver(const Problem& problem, const ActiveSet& active, LinearSolverType type,
@@ -64,10 +97,30 @@ class SchurSolver {
  private:
   bool reduce(const BlockSystem& system, double lambda);
 
+  template <typename Body>
+  void for_cycles(const Body& body);
+
   const Problem& problem_;
   const ActiveSet& active_;
   int threads_;
+  std::unique_ptr<WorkerPool> pool_;  // only for drives long enough to pay for it
   int num_pairs_ = 0;
+  // Per cycle, its used observations and, for each pair a <= b of them, the
+  // reduced block it adds to: slot * 4 + kind (0 as is, 1 transposed, 2 the
+  // same transponder twice), precomputed once per solver instead of looked up
+  // in the p x p slot table every iteration.
+  std::vector<int> cycle_obs_begin_;
+  std::vector<int> cycle_obs_;
+  std::vector<int> cycle_pair_begin_;
+  std::vector<int> cycle_pair_code_;
+  int max_cycle_obs_ = 0;
+  // Kept between iterations so that an LM iteration allocates nothing.
+  std::vector<std::vector<Mat2>> partial_blocks_;
+  std::vector<std::vector<Vec2>> partial_rhs_;
+  std::vector<std::vector<Mat2>> partial_wc_;
+  std::vector<char> worker_ok_;
+  Eigen::MatrixXd rhs_matrix_;
+  Eigen::MatrixXd solution_;
   std::vector<int> pair_slot_;  // p*p, slot of (i, j) i <= j, -1 if never co-visible
   std::vector<std::array<int, 2>> pair_of_slot_;
   std::vector<Mat2> blocks_;            // reduced matrix blocks by slot
