@@ -277,7 +277,7 @@ Upgrade fit_upgrade(const Factorisation& f, Upgrade g, double* cost) {
                                ? upgrade_cost(f, candidate)
                                : std::numeric_limits<double>::infinity();
       if (std::isfinite(value) && value < current) {
-        const bool small = current - value < 1e-10 * current;
+        const bool small = current - value < 1e-8 * current;
         g = candidate;
         current = value;
         lambda = std::max(lambda / 4.0, 1e-12);
