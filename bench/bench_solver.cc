@@ -205,6 +205,7 @@ void BM_Solve(benchmark::State& state, SiteKind kind, std::uint64_t seed, int th
   state.counters["transponders_ok"] = summary.transponders_ok;
   state.counters["transponders_known"] = summary.transponders_known;
   state.counters["cycles"] = summary.cycles_total;
+  state.counters["observations"] = static_cast<double>(simulation.drive.ranges.size());
   state.counters["rms_error_m"] = errors.rms_m;
   state.counters["max_error_m"] = errors.max_m;
   state.counters["converged"] = summary.termination == TerminationType::kConvergence ? 1.0 : 0.0;
@@ -242,6 +243,9 @@ void BM_RefineFromTruth(benchmark::State& state, SiteKind kind, int threads) {
     total_lm_iterations += result.iterations;
     solver_name = solver.linear_solver_name();
   }
+  state.counters["cycles"] = problem.num_cycles();
+  state.counters["transponders"] = problem.num_transponders();
+  state.counters["observations"] = problem.num_obs();
   state.counters["lm_iterations"] = result.iterations;
   state.counters["per_iteration_s"] =
       total_lm_iterations > 0 ? lm_seconds / static_cast<double>(total_lm_iterations) : 0.0;
@@ -293,7 +297,7 @@ void BM_SchurStep(benchmark::State& state, SiteKind kind, LinearSolverType type)
 // start values, lprcal's refinement from the oracle start and Ceres'
 // refinement from the same start (same residuals, loss and fixed coordinates).
 void BM_CompareCeres(benchmark::State& state, SiteKind kind, std::uint64_t seed, int threads,
-                     bool ceres_sparse) {
+                     bool ceres_sparse, bool with_solve) {
   const Simulation& simulation = simulation_of(kind, seed);
   const Oracle oracle = make_oracle(simulation);
   const Problem& problem = oracle.problem;
@@ -318,7 +322,9 @@ void BM_CompareCeres(benchmark::State& state, SiteKind kind, std::uint64_t seed,
   bench::CeresRefineResult ceres_result;
   for (auto _ : state) {
     auto begin = std::chrono::steady_clock::now();
-    survey = solve(simulation.drive, simulation.site, solve_options);
+    if (with_solve) {
+      survey = solve(simulation.drive, simulation.site, solve_options);
+    }
     total_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
 
     lprcal_refined = start;
@@ -337,31 +343,37 @@ void BM_CompareCeres(benchmark::State& state, SiteKind kind, std::uint64_t seed,
   }
   const double runs = static_cast<double>(state.iterations());
   const Errors errors = survey_errors(survey, simulation);
-  state.counters["lprcal_total_s"] = total_s / runs;
-  state.counters["lprcal_start_s"] = survey.summary.start_seconds;
+  if (with_solve) {
+    state.counters["lprcal_total_s"] = total_s / runs;
+    state.counters["lprcal_start_s"] = survey.summary.start_seconds;
+    state.counters["ceres_over_total"] = total_s > 0.0 ? ceres_s / total_s : 0.0;
+    state.counters["rms_error_m"] = errors.rms_m;  // lprcal's whole solve
+    state.counters["max_error_m"] = errors.max_m;
+    state.counters["converged"] =
+        survey.summary.termination == TerminationType::kConvergence ? 1.0 : 0.0;
+  }
   state.counters["lprcal_refine_s"] = refine_s / runs;
   state.counters["ceres_s"] = ceres_s / runs;
   state.counters["ceres_build_s"] = ceres_build_s / runs;
-  state.counters["ceres_over_total"] = total_s > 0.0 ? ceres_s / total_s : 0.0;
   state.counters["ceres_over_refine"] = refine_s > 0.0 ? ceres_s / refine_s : 0.0;
   state.counters["lm_iterations"] = lm_result.iterations;
   state.counters["ceres_iterations"] = ceres_result.iterations;
   state.counters["start_rms_error_m"] = transponder_rms_error(problem, start, oracle.truth);
-  state.counters["rms_error_m"] = errors.rms_m;  // lprcal's whole solve
-  state.counters["max_error_m"] = errors.max_m;
   state.counters["lprcal_refine_rms_error_m"] =
       transponder_rms_error(problem, lprcal_refined, oracle.truth);
   state.counters["ceres_rms_error_m"] = transponder_rms_error(problem, ceres_refined, oracle.truth);
-  state.counters["converged"] =
-      survey.summary.termination == TerminationType::kConvergence ? 1.0 : 0.0;
   state.counters["ceres_converged"] = ceres_result.converged ? 1.0 : 0.0;
   state.counters["cycles"] = problem.num_cycles();
   state.counters["transponders"] = problem.num_transponders();
   state.counters["observations"] = problem.num_obs();
   state.counters["peak_rss_mb"] = peak_rss_mb();
-  state.SetLabel("lprcal " + std::string(to_string(survey.summary.termination)) + " " +
-                 survey.summary.linear_solver + "; ceres " + ceres_result.linear_solver + " " +
-                 ceres_result.report);
+  state.counters["lprcal_refine_converged"] =
+      lm_result.termination == TerminationType::kConvergence ? 1.0 : 0.0;
+  state.SetLabel((with_solve
+                      ? "lprcal solve " + std::string(to_string(survey.summary.termination)) + " " +
+                            survey.summary.linear_solver + "; "
+                      : std::string("lprcal refine only; ")) +
+                 "ceres " + ceres_result.linear_solver + " " + ceres_result.report);
 }
 #endif
 
@@ -423,10 +435,31 @@ void register_benchmarks() {
 #ifdef LPRCAL_BENCH_HAVE_CERES
   // The paper's size: lprcal on one thread, as Ceres.
   benchmark::RegisterBenchmark("BM_CompareCeres/loop/5", BM_CompareCeres, SiteKind::kLoop,
-                               std::uint64_t{5}, 1, false)
+                               std::uint64_t{5}, 1, false, true)
       ->Unit(benchmark::kMillisecond)
       ->UseRealTime()
       ->Iterations(3);
+#endif
+}
+
+// The port (200 000 cycles, about 600 transponders, 1.4 M ranges): minutes and gigabytes with
+// Ceres, so only with --large. The refinement alone (the start-value pipeline does not scale
+// to it yet, docs/performance.md), lprcal on every core, Ceres SPARSE_SCHUR on one.
+void register_large_benchmarks() {
+  benchmark::RegisterBenchmark("BM_RefineFromTruth/port", BM_RefineFromTruth, SiteKind::kPort, 0)
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime()
+      ->Iterations(1);
+  benchmark::RegisterBenchmark("BM_SchurStep/port/cholmod", BM_SchurStep, SiteKind::kPort,
+                               LinearSolverType::kCholmod)
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime();
+#ifdef LPRCAL_BENCH_HAVE_CERES
+  benchmark::RegisterBenchmark("BM_CompareCeres/port/1", BM_CompareCeres, SiteKind::kPort,
+                               std::uint64_t{1}, 0, true, false)
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime()
+      ->Iterations(1);
 #endif
 }
 
@@ -435,6 +468,17 @@ void register_benchmarks() {
 
 int main(int argc, char** argv) {
   lprcal::register_benchmarks();
+  // --large (ours, taken out before Google Benchmark sees the arguments) adds the port cases.
+  for (int i = 1; i < argc; ++i) {
+    if (std::string(argv[i]) == "--large") {
+      lprcal::register_large_benchmarks();
+      for (int j = i; j + 1 < argc; ++j) {
+        argv[j] = argv[j + 1];
+      }
+      --argc;
+      break;
+    }
+  }
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) {
     return 1;

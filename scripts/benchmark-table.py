@@ -95,6 +95,49 @@ def row(run):
     ]
 
 
+COMPARE_COLUMNS = [
+    "case",
+    "ranges",
+    "Ceres refine",
+    "lprcal refine",
+    "lprcal whole solve",
+    "Ceres / lprcal refine",
+    "Ceres / lprcal solve",
+    "RMS error Ceres",
+    "RMS error lprcal refine",
+    "RMS error lprcal solve",
+    "iterations Ceres / lprcal",
+]
+
+
+def compare_row(run):
+    """One BM_CompareCeres case: the times and accuracies of the same run side by side."""
+
+    def counter(key):
+        value = run.get(key)
+        return float(value) if isinstance(value, (int, float)) else None
+
+    def ratio(key):
+        value = counter(key)
+        return "" if value is None else f"{value:.2f}"
+
+    ranges = counter("observations")
+    iterations = counter("ceres_iterations"), counter("lm_iterations")
+    return [
+        case_name(run),
+        "" if ranges is None else f"{ranges:,.0f}".replace(",", " "),
+        duration(counter("ceres_s")),
+        duration(counter("lprcal_refine_s")),
+        duration(counter("lprcal_total_s")),
+        ratio("ceres_over_refine"),
+        ratio("ceres_over_total"),
+        length(counter("ceres_rms_error_m")),
+        length(counter("lprcal_refine_rms_error_m")),
+        length(counter("rms_error_m")),
+        "" if None in iterations else f"{iterations[0]:.0f} / {iterations[1]:.0f}",
+    ]
+
+
 def machine_lines(context):
     lines = []
     cpus = context.get("num_cpus", "?")
@@ -143,6 +186,13 @@ def main(argv):
     print("|" + "|".join("---" for _ in COLUMNS) + "|")
     for run in runs:
         print("| " + " | ".join(row(run)) + " |")
+    compared = [r for r in runs if r["name"].startswith("BM_CompareCeres")]
+    if compared:
+        print()
+        print("| " + " | ".join(COMPARE_COLUMNS) + " |")
+        print("|" + "|".join("---" for _ in COMPARE_COLUMNS) + "|")
+        for run in compared:
+            print("| " + " | ".join(compare_row(run)) + " |")
     print()
     if repetitions > 1:
         print(f"Median of {repetitions} repetitions per case.")

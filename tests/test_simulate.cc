@@ -551,6 +551,40 @@ TEST(SimulateFrame, StraightTrackIsALine) {
   EXPECT_LT(distance(path.back(), start), 1.0) << "drives back to the start";
 }
 
+// The speed benchmark's large site: its size, and that it is a port, not one big yard: a cycle
+// ranges only transponders near the antenna, so distant transponders never share a cycle.
+TEST(SimulatePort, SizeAndLocality) {
+  const Simulation s = run(SiteKind::kPort, 2);
+  EXPECT_GE(s.truth.size(), 570u);
+  EXPECT_LE(s.truth.size(), 630u);
+  EXPECT_EQ(s.truth_trajectory.size(), 200000u);
+  std::map<long long, TruePosition> transponder;
+  for (const TruePosition& t : s.truth) {
+    transponder[t.key] = t;
+  }
+  std::map<int, int> ranges_of;
+  double widest = 0.0;  // largest distance between two transponders of one cycle
+  std::size_t first = 0;
+  for (std::size_t i = 1; i <= s.drive.ranges.size(); ++i) {
+    if (i < s.drive.ranges.size() && s.drive.ranges[i].cycle == s.drive.ranges[first].cycle) {
+      continue;
+    }
+    for (std::size_t a = first; a < i; ++a) {
+      ++ranges_of[s.drive.ranges[a].transponder];
+      for (std::size_t b = a + 1; b < i; ++b) {
+        widest = std::max(widest, distance(transponder.at(s.drive.ranges[a].transponder),
+                                           transponder.at(s.drive.ranges[b].transponder)));
+      }
+    }
+    first = i;
+  }
+  EXPECT_LE(widest, 2.0 * SimulationOptions{}.max_range_m);
+  EXPECT_EQ(ranges_of.size(), s.truth.size()) << "every transponder is ranged";
+  for (const auto& [id, count] : ranges_of) {
+    EXPECT_GE(count, 30) << "transponder " << id;
+  }
+}
+
 TEST(SimulateOptions, ChosenVisibilityIsHonoured) {
   SimulationOptions options;
   options.kind = SiteKind::kHall;

@@ -87,12 +87,15 @@ const char* to_string(SiteKind kind) {
       return "seed";
     case SiteKind::kStraight:
       return "straight";
+    case SiteKind::kPort:
+      return "port";
   }
   return "?";
 }
 
 bool parse_site_kind(const std::string& text, SiteKind* kind) {
-  for (SiteKind k : {SiteKind::kHall, SiteKind::kLoop, SiteKind::kSeed, SiteKind::kStraight}) {
+  for (SiteKind k :
+       {SiteKind::kHall, SiteKind::kLoop, SiteKind::kSeed, SiteKind::kStraight, SiteKind::kPort}) {
     if (text == to_string(k)) {
       *kind = k;
       return true;

@@ -428,6 +428,74 @@ Layout straight_layout(Random& random) {
   return layout;
 }
 
+// Container port: a 1000 m x 360 m grid of roads between the stacks, seven running east-west
+// 60 m apart and eleven north-south 100 m apart, transponders beside the roads every 14.5 m
+// (about 600); the drive covers every road in both serpentines, three times over, in 200 000
+// cycles. The speed issue's large site: transponders far apart never share a cycle.
+Layout port_layout(Random& random) {
+  constexpr double kLength = 1000.0;
+  constexpr double kWidth = 360.0;
+  constexpr int kEastWest = 7;
+  constexpr int kNorthSouth = 11;
+  constexpr double kRowGap = kWidth / (kEastWest - 1);
+  constexpr double kColumnGap = kLength / (kNorthSouth - 1);
+  constexpr double kSpacing = 14.5;
+  constexpr double kClearOfJunction = 8.0;  // no transponder in a crossing
+  Layout layout;
+  layout.antenna_height_m = 3.0;
+  layout.transponder_height_m = 6.0;
+  layout.rate_hz = 5.0;
+  layout.cycles = 200000;
+  auto beside = [&](Vec2 from, Vec2 to, double junction_gap) {
+    const Vec2 direction = unit(to - from);
+    const double length = norm(to - from);
+    double side = random.chance(0.5) ? 1.0 : -1.0;
+    for (double s = kSpacing / 2.0; s < length; s += kSpacing) {
+      const double station = s + random.uniform(-3.0, 3.0);
+      const double to_junction = std::fmod(station, junction_gap);
+      if (to_junction < kClearOfJunction || junction_gap - to_junction < kClearOfJunction) {
+        continue;
+      }
+      add_transponder(layout, from + station * direction +
+                                  (side * random.uniform(5.0, 9.0)) * left_normal(direction));
+      side = -side;
+    }
+  };
+  for (int row = 0; row < kEastWest; ++row) {
+    beside({0.0, row * kRowGap}, {kLength, row * kRowGap}, kColumnGap);
+  }
+  for (int column = 0; column < kNorthSouth; ++column) {
+    beside({column * kColumnGap, 0.0}, {column * kColumnGap, kWidth}, kRowGap);
+  }
+  vary_heights(layout, {5.5, 6.5, 7.0}, random);
+
+  // East-west serpentine, then north-south serpentine back, three times.
+  std::vector<Vec2> lap;
+  for (int row = 0; row < kEastWest; ++row) {
+    const bool east = row % 2 == 0;
+    lap.push_back({east ? 0.0 : kLength, row * kRowGap});
+    lap.push_back({east ? kLength : 0.0, row * kRowGap});
+  }
+  const bool ended_east = (kEastWest - 1) % 2 == 0;
+  for (int j = 0; j < kNorthSouth; ++j) {
+    const int column = ended_east ? kNorthSouth - 1 - j : j;
+    const bool south = j % 2 == 0;
+    lap.push_back({column * kColumnGap, south ? kWidth : 0.0});
+    lap.push_back({column * kColumnGap, south ? 0.0 : kWidth});
+  }
+  std::vector<Vec2> route;
+  for (int pass = 0; pass < 3; ++pass) {
+    for (const Vec2& v : lap) {
+      if (route.empty() || norm(v - route.back()) > 1e-9) {
+        route.push_back(v);
+      }
+    }
+  }
+  layout.path = Path(rounded_polyline(route, 10.0, false), false);
+  layout.speed_mps = layout.path.length() * layout.rate_hz / (layout.cycles - 1);
+  return layout;
+}
+
 // Rotates by a random angle and translates to a random place in 0..1000 m, then rounds to the
 // format resolution. The rotation comes from a random point of the unit disk, not from an angle,
 // so no trigonometry is involved.
@@ -497,11 +565,14 @@ KnownChoice choose_known(const std::vector<PlannedTransponder>& transponders, bo
     double score;
   };
   std::vector<Scored> scored;
+  // Every triple of a large site would be hundreds of millions; every stride-th transponder
+  // still spans it (stride 1 up to 60 transponders, so the small sites are unchanged).
+  const std::size_t stride = std::max<std::size_t>(1, count / 60);
   for (bool strict : {true, false}) {
-    for (std::size_t a = 0; a < count; ++a) {
-      for (std::size_t b = 0; b < count; ++b) {
+    for (std::size_t a = 0; a < count; a += stride) {
+      for (std::size_t b = 0; b < count; b += stride) {
         // In the paper's example B and C play the same part: take each pair once.
-        for (std::size_t c = paper ? b + 1 : 0; c < count; ++c) {
+        for (std::size_t c = paper ? b + stride : 0; c < count; c += stride) {
           if (a == b || a == c || b == c) {
             continue;
           }
@@ -552,7 +623,7 @@ void validate(const SimulationOptions& o) {
     }
   };
   if (o.kind != SiteKind::kHall && o.kind != SiteKind::kLoop && o.kind != SiteKind::kSeed &&
-      o.kind != SiteKind::kStraight) {
+      o.kind != SiteKind::kStraight && o.kind != SiteKind::kPort) {
     fail("kind: unknown site kind");
   }
   // The site file requires a positive sigma; 1e-4 m is as good as noise-free at the 0.1 mm
@@ -658,6 +729,9 @@ Simulation simulate(const SimulationOptions& options) {
       break;
     case SiteKind::kStraight:
       layout = straight_layout(layout_random);
+      break;
+    case SiteKind::kPort:
+      layout = port_layout(layout_random);
       break;
   }
   place_randomly(layout, layout_random);

@@ -12,7 +12,8 @@
 
 namespace lprcal {
 
-enum class SiteKind { kHall, kLoop, kSeed, kStraight };
+// kPort: the speed benchmark's large site (200 000 cycles, about 600 transponders).
+enum class SiteKind { kHall, kLoop, kSeed, kStraight, kPort };
 const char* to_string(SiteKind kind);
 bool parse_site_kind(const std::string& text, SiteKind* kind);
 
