@@ -20,13 +20,20 @@ add_test(NAME can_vm_probe
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/vm/can-vm.sh -- $<TARGET_FILE:can_probe>)
 set_tests_properties(can_vm_probe PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 400)
 
+# The benchmark's table and plot scripts (docs/performance.md), on a small output of their own.
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_FOUND)
+  add_test(NAME benchmark_scripts
+    COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_benchmark_scripts.py)
+endif()
+
 # The checked-in .clang-format is the style; a file that drifts from it fails here.
 find_program(CLANG_FORMAT clang-format)
 if(CLANG_FORMAT)
   file(GLOB_RECURSE LPRCAL_FORMATTED_SOURCES CONFIGURE_DEPENDS
     ${PROJECT_SOURCE_DIR}/solver/*.cc ${PROJECT_SOURCE_DIR}/solver/*.h
     ${PROJECT_SOURCE_DIR}/report/*.cc ${PROJECT_SOURCE_DIR}/report/*.h
-    ${PROJECT_SOURCE_DIR}/cli/*.cc ${PROJECT_SOURCE_DIR}/bench/*.cc
+    ${PROJECT_SOURCE_DIR}/cli/*.cc ${PROJECT_SOURCE_DIR}/bench/*.cc ${PROJECT_SOURCE_DIR}/bench/*.h
     ${PROJECT_SOURCE_DIR}/drivers/*.cc ${PROJECT_SOURCE_DIR}/drivers/*.h
     ${PROJECT_SOURCE_DIR}/daemon/*.cc ${PROJECT_SOURCE_DIR}/daemon/*.h
     ${PROJECT_SOURCE_DIR}/tests/*.cc ${PROJECT_SOURCE_DIR}/tests/*.h)
