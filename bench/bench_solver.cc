@@ -2,8 +2,10 @@
 //   BM_Solve/<kind>/<seed>                 the whole solve() from no start values, all cores
 //   BM_RefineFromTruth/<kind>              Levenberg-Marquardt alone, from the perturbed truth
 //   BM_SchurStep/<kind>/<solver>           one linearisation and Schur solve at the truth
-// and, for the sites large enough for the solver to use threads (hall, loop),
-//   BM_Solve/<kind>/<seed>/solver_threads:1, BM_RefineFromTruth/<kind>/solver_threads:1.
+//   BM_CompareCeres/<kind>/<seed>          lprcal and Ceres from the same start, one run
+//                                          (compiled only when Ceres is found)
+// and, for hall and loop, BM_Solve/<kind>/<seed>/solver_threads:1 and
+// BM_RefineFromTruth/<kind>/solver_threads:1. `--large` adds the port cases.
 // Simulations and problem set-up happen outside the timed loops.
 
 #include <benchmark/benchmark.h>
@@ -395,8 +397,8 @@ void register_benchmarks() {
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
   }
-  // The solver parallelises over cycles only from 2048 cycles on (hall, loop): how much the
-  // second thread gives, or costs.
+  // One thread against the default: the solver parallelises over cycles only from 20 000
+  // cycles on (block_system.cc), so on these sites both must cost the same.
   for (const Kind& k : kKinds) {
     if (k.kind == SiteKind::kSeed) {
       continue;
