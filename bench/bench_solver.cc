@@ -2,8 +2,10 @@
 //   BM_Solve/<kind>/<seed>                 the whole solve() from no start values, all cores
 //   BM_RefineFromTruth/<kind>              Levenberg-Marquardt alone, from the perturbed truth
 //   BM_SchurStep/<kind>/<solver>           one linearisation and Schur solve at the truth
-// and, for the sites large enough for the solver to use threads (hall, loop),
-//   BM_Solve/<kind>/<seed>/solver_threads:1, BM_RefineFromTruth/<kind>/solver_threads:1.
+//   BM_CompareCeres/<kind>/<seed>          lprcal and Ceres from the same start, one run
+//                                          (compiled only when Ceres is found)
+// and, for hall and loop, BM_Solve/<kind>/<seed>/solver_threads:1 and
+// BM_RefineFromTruth/<kind>/solver_threads:1. `--large` adds the port cases.
 // Simulations and problem set-up happen outside the timed loops.
 
 #include <benchmark/benchmark.h>
@@ -28,6 +30,9 @@
 #include "objectives.h"
 #include "problem.h"
 #include "support/test_support.h"
+#ifdef LPRCAL_BENCH_HAVE_CERES
+#include "ceres_refine.h"
+#endif
 
 namespace lprcal {
 namespace {
@@ -202,6 +207,7 @@ void BM_Solve(benchmark::State& state, SiteKind kind, std::uint64_t seed, int th
   state.counters["transponders_ok"] = summary.transponders_ok;
   state.counters["transponders_known"] = summary.transponders_known;
   state.counters["cycles"] = summary.cycles_total;
+  state.counters["observations"] = static_cast<double>(simulation.drive.ranges.size());
   state.counters["rms_error_m"] = errors.rms_m;
   state.counters["max_error_m"] = errors.max_m;
   state.counters["converged"] = summary.termination == TerminationType::kConvergence ? 1.0 : 0.0;
@@ -239,6 +245,9 @@ void BM_RefineFromTruth(benchmark::State& state, SiteKind kind, int threads) {
     total_lm_iterations += result.iterations;
     solver_name = solver.linear_solver_name();
   }
+  state.counters["cycles"] = problem.num_cycles();
+  state.counters["transponders"] = problem.num_transponders();
+  state.counters["observations"] = problem.num_obs();
   state.counters["lm_iterations"] = result.iterations;
   state.counters["per_iteration_s"] =
       total_lm_iterations > 0 ? lm_seconds / static_cast<double>(total_lm_iterations) : 0.0;
@@ -284,6 +293,92 @@ void BM_SchurStep(benchmark::State& state, SiteKind kind, LinearSolverType type)
   state.SetLabel(solver.linear_solver_name());
 }
 
+#ifdef LPRCAL_BENCH_HAVE_CERES
+// lprcal against Ceres Solver in one run, interleaved so that the load of the
+// machine weighs on both alike: per iteration lprcal's whole solve from no
+// start values, lprcal's refinement from the oracle start and Ceres'
+// refinement from the same start (same residuals, loss and fixed coordinates).
+void BM_CompareCeres(benchmark::State& state, SiteKind kind, std::uint64_t seed, int threads,
+                     bool ceres_sparse, bool with_solve) {
+  const Simulation& simulation = simulation_of(kind, seed);
+  const Oracle oracle = make_oracle(simulation);
+  const Problem& problem = oracle.problem;
+  const State start = perturbed(problem, oracle.truth);
+  const ActiveSet active = ActiveSet::from_state(problem, start, {}, /*fix_known=*/true);
+  const internal::RangeObjective objective(problem,
+                                           internal::RobustLoss{Loss::kCauchy, kCauchyScaleM});
+  SolveOptions solve_options;
+  solve_options.threads = threads;
+  internal::LmOptions lm;
+  lm.max_iterations = solve_options.max_iterations;
+  lm.function_tolerance = solve_options.function_tolerance;
+  lm.parameter_tolerance = solve_options.parameter_tolerance;
+  double total_s = 0.0;
+  double refine_s = 0.0;
+  double ceres_s = 0.0;
+  double ceres_build_s = 0.0;
+  Survey survey;
+  State lprcal_refined;
+  State ceres_refined;
+  internal::LmResult lm_result;
+  bench::CeresRefineResult ceres_result;
+  for (auto _ : state) {
+    auto begin = std::chrono::steady_clock::now();
+    if (with_solve) {
+      survey = solve(simulation.drive, simulation.site, solve_options);
+    }
+    total_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+
+    lprcal_refined = start;
+    begin = std::chrono::steady_clock::now();
+    internal::SchurSolver solver(problem, active, solve_options.linear_solver,
+                                 solve_options.dense_limit, threads);
+    lm_result =
+        internal::levenberg_marquardt(problem, active, objective, solver, lm, &lprcal_refined);
+    refine_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
+
+    ceres_refined = start;
+    ceres_result =
+        bench::ceres_refine(problem, active, kCauchyScaleM, ceres_sparse, &ceres_refined);
+    ceres_s += ceres_result.solve_seconds;
+    ceres_build_s += ceres_result.build_seconds;
+  }
+  const double runs = static_cast<double>(state.iterations());
+  const Errors errors = survey_errors(survey, simulation);
+  if (with_solve) {
+    state.counters["lprcal_total_s"] = total_s / runs;
+    state.counters["lprcal_start_s"] = survey.summary.start_seconds;
+    state.counters["ceres_over_total"] = total_s > 0.0 ? ceres_s / total_s : 0.0;
+    state.counters["rms_error_m"] = errors.rms_m;  // lprcal's whole solve
+    state.counters["max_error_m"] = errors.max_m;
+    state.counters["converged"] =
+        survey.summary.termination == TerminationType::kConvergence ? 1.0 : 0.0;
+  }
+  state.counters["lprcal_refine_s"] = refine_s / runs;
+  state.counters["ceres_s"] = ceres_s / runs;
+  state.counters["ceres_build_s"] = ceres_build_s / runs;
+  state.counters["ceres_over_refine"] = refine_s > 0.0 ? ceres_s / refine_s : 0.0;
+  state.counters["lm_iterations"] = lm_result.iterations;
+  state.counters["ceres_iterations"] = ceres_result.iterations;
+  state.counters["start_rms_error_m"] = transponder_rms_error(problem, start, oracle.truth);
+  state.counters["lprcal_refine_rms_error_m"] =
+      transponder_rms_error(problem, lprcal_refined, oracle.truth);
+  state.counters["ceres_rms_error_m"] = transponder_rms_error(problem, ceres_refined, oracle.truth);
+  state.counters["ceres_converged"] = ceres_result.converged ? 1.0 : 0.0;
+  state.counters["cycles"] = problem.num_cycles();
+  state.counters["transponders"] = problem.num_transponders();
+  state.counters["observations"] = problem.num_obs();
+  state.counters["peak_rss_mb"] = peak_rss_mb();
+  state.counters["lprcal_refine_converged"] =
+      lm_result.termination == TerminationType::kConvergence ? 1.0 : 0.0;
+  state.SetLabel((with_solve
+                      ? "lprcal solve " + std::string(to_string(survey.summary.termination)) + " " +
+                            survey.summary.linear_solver + "; "
+                      : std::string("lprcal refine only; ")) +
+                 "ceres " + ceres_result.linear_solver + " " + ceres_result.report);
+}
+#endif
+
 struct Kind {
   SiteKind kind;
   std::uint64_t solve_seed;  // the loop's start values have failed on some seeds; 5 works
@@ -302,8 +397,8 @@ void register_benchmarks() {
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
   }
-  // The solver parallelises over cycles only from 2048 cycles on (hall, loop): how much the
-  // second thread gives, or costs.
+  // One thread against the default: the solver parallelises over cycles only from 20 000
+  // cycles on (block_system.cc), so on these sites both must cost the same.
   for (const Kind& k : kKinds) {
     if (k.kind == SiteKind::kSeed) {
       continue;
@@ -339,6 +434,35 @@ void register_benchmarks() {
           ->UseRealTime();
     }
   }
+#ifdef LPRCAL_BENCH_HAVE_CERES
+  // The paper's size: lprcal on one thread, as Ceres.
+  benchmark::RegisterBenchmark("BM_CompareCeres/loop/5", BM_CompareCeres, SiteKind::kLoop,
+                               std::uint64_t{5}, 1, false, true)
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime()
+      ->Iterations(3);
+#endif
+}
+
+// The port (200 000 cycles, about 600 transponders, 1.4 M ranges): minutes and gigabytes with
+// Ceres, so only with --large. The refinement alone (the start-value pipeline does not scale
+// to it yet, docs/performance.md), lprcal on every core, Ceres SPARSE_SCHUR on one.
+void register_large_benchmarks() {
+  benchmark::RegisterBenchmark("BM_RefineFromTruth/port", BM_RefineFromTruth, SiteKind::kPort, 0)
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime()
+      ->Iterations(1);
+  benchmark::RegisterBenchmark("BM_SchurStep/port/cholmod", BM_SchurStep, SiteKind::kPort,
+                               LinearSolverType::kCholmod)
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime();
+#ifdef LPRCAL_BENCH_HAVE_CERES
+  benchmark::RegisterBenchmark("BM_CompareCeres/port/1", BM_CompareCeres, SiteKind::kPort,
+                               std::uint64_t{1}, 0, true, false)
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime()
+      ->Iterations(1);
+#endif
 }
 
 }  // namespace
@@ -346,6 +470,17 @@ void register_benchmarks() {
 
 int main(int argc, char** argv) {
   lprcal::register_benchmarks();
+  // --large (ours, taken out before Google Benchmark sees the arguments) adds the port cases.
+  for (int i = 1; i < argc; ++i) {
+    if (std::string(argv[i]) == "--large") {
+      lprcal::register_large_benchmarks();
+      for (int j = i; j + 1 < argc; ++j) {
+        argv[j] = argv[j + 1];
+      }
+      --argc;
+      break;
+    }
+  }
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) {
     return 1;
