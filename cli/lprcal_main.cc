@@ -68,7 +68,13 @@ struct SimulateArguments {
   std::uint64_t seed = 1;
   std::string out;
   double sigma = 0.03;
-  double multipath = 0.05;
+  std::string effects = "default";
+  // Unset (NaN) ones keep the value of --effects.
+  double multipath = std::nan("");
+  double gross = std::nan("");
+  double range_offset = std::nan("");
+  double range_scale = std::nan("");
+  double poll_share = std::nan("");
   bool asynchronous = false;
 };
 
@@ -235,6 +241,12 @@ int run_solve(const SolveArguments& args) {
   if (!args.trajectory.empty()) {
     outputs.push_back({args.trajectory, lprcal::format_trajectory_csv(survey)});
   }
+  if (!survey.range_calibration.empty()) {
+    // Next to the table, written with it: the offset and scale its positions rest on.
+    const std::filesystem::path table(args.out);
+    outputs.push_back({(table.parent_path() / "calibration.json").string(),
+                       lprcal::format_calibration_json(survey)});
+  }
   if (!args.report.empty()) {
     outputs.push_back({args.report, solve_report(args, drive, site, survey, previous)});
   }
@@ -250,7 +262,20 @@ lprcal::Simulation run_simulation(const SimulateArguments& args) {
   }
   options.seed = args.seed;
   options.range_sigma_m = args.sigma;
-  options.multipath_fraction = args.multipath;
+  if (!lprcal::apply_effects(args.effects, &options)) {
+    throw lprcal::InputError("command line", 0, "--effects",
+                             "unknown effects '" + args.effects + "' (default, clean, real)");
+  }
+  auto override_with = [](double given, double* value) {
+    if (!std::isnan(given)) {
+      *value = given;
+    }
+  };
+  override_with(args.multipath, &options.multipath_fraction);
+  override_with(args.gross, &options.gross_outlier_probability);
+  override_with(args.range_offset, &options.range_offset_m);
+  override_with(args.range_scale, &options.range_scale);
+  override_with(args.poll_share, &options.poll_share);
   options.asynchronous = args.asynchronous;
   return lprcal::simulate(options);
 }
@@ -386,8 +411,22 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1.0));
   simulate->add_flag("--asynchronous", sim_args.asynchronous,
                      "Every range at its own instant, no cycle column (docs/simulator.md)");
+  simulate
+      ->add_option("--effects", sim_args.effects,
+                   "Real-world effects: default, clean or real (docs/simulator.md)")
+      ->check(CLI::IsMember({"default", "clean", "real"}));
   simulate->add_option("--multipath", sim_args.multipath, "Fraction of ranges in multipath bursts")
       ->check(CLI::Range(0.0, 0.5));
+  simulate->add_option("--gross", sim_args.gross, "Probability of a gross outlier per range")
+      ->check(CLI::Range(0.0, 0.5));
+  simulate->add_option("--range-offset", sim_args.range_offset, "Constant range offset, metres")
+      ->check(CLI::Range(-10.0, 10.0));
+  simulate->add_option("--range-scale", sim_args.range_scale, "Range scale factor")
+      ->check(CLI::Range(0.9, 1.1));
+  simulate
+      ->add_option("--poll-share", sim_args.poll_share,
+                   "Share of the cycle over which its ranges are polled one after another")
+      ->check(CLI::Range(0.0, 0.99));
 
   SimulateArguments demo_args;
   CLI::App* demo =
@@ -395,6 +434,8 @@ int main(int argc, char** argv) {
   demo->add_option("--kind", demo_args.kind, "hall, loop, seed or straight")
       ->check(CLI::IsMember({"hall", "loop", "seed", "straight"}));
   demo->add_option("--seed", demo_args.seed, "Random seed");
+  demo->add_option("--effects", demo_args.effects, "Real-world effects: default, clean or real")
+      ->check(CLI::IsMember({"default", "clean", "real"}));
 
   lprcal::ClientArguments client_args;
   lprcal::add_client_commands(app, client_args);

@@ -28,7 +28,7 @@ constexpr TransponderStatus kStatuses[] = {TransponderStatus::kKnown, Transponde
                                            TransponderStatus::kPoor,
                                            TransponderStatus::kUnobservable};
 constexpr RangeUse kRangeUses[] = {RangeUse::kUsed, RangeUse::kUnitError, RangeUse::kOutlier,
-                                   RangeUse::kNotLocated};
+                                   RangeUse::kNotLocated, RangeUse::kMultipath};
 constexpr TerminationType kTerminations[] = {
     TerminationType::kConvergence, TerminationType::kNoConvergence, TerminationType::kFailure};
 
@@ -97,6 +97,8 @@ Json to_json(const Summary& s) {
   j["residual_rms_m"] = number(s.residual_rms_m);
   j["variance_factor"] = number(s.variance_factor);
   j["unexplained_cycle_share"] = number(s.unexplained_cycle_share);
+  j["ranges_multipath"] = s.ranges_multipath;
+  j["calibration"] = s.calibration;
   return j;
 }
 
@@ -237,6 +239,9 @@ class Fields {
     return [this, &key] { return path_of(key); };
   }
 
+  // For fields added within a format version: absent in surveys stored before.
+  bool has(const std::string& key) const { return object_.find(key) != object_.end(); }
+
   const Json& field(const std::string& key) {
     read_.insert(key);
     const auto it = object_.find(key);
@@ -351,6 +356,12 @@ Summary summary_from(const Json& value, const std::string& path) {
   s.residual_rms_m = f.real("residual_rms_m");
   s.variance_factor = f.real("variance_factor");
   s.unexplained_cycle_share = f.real("unexplained_cycle_share");
+  if (f.has("ranges_multipath")) {
+    s.ranges_multipath = f.int32("ranges_multipath");
+  }
+  if (f.has("calibration")) {
+    s.calibration = f.string("calibration");
+  }
   f.no_others();
   return s;
 }
@@ -407,6 +418,17 @@ std::string survey_to_json(const Survey& survey) {
   j["trajectory"] = std::move(trajectory);
   j["ranges"] = to_json(survey.ranges);
   j["summary"] = to_json(survey.summary);
+  Json calibration = Json::array();
+  for (const RangeCalibrationResult& r : survey.range_calibration) {
+    Json c;
+    c["name"] = r.name;
+    c["scope"] = r.scope;
+    c["value"] = number(r.value);
+    c["sigma"] = number(r.sigma);
+    c["unit"] = r.unit;
+    calibration.push_back(std::move(c));
+  }
+  j["range_calibration"] = std::move(calibration);
   // Doubles are printed in the shortest form that reads back to the same
   // bits. Invalid UTF-8 in a string (a message quoting a bad input byte)
   // becomes U+FFFD: the default handler would throw and lose the survey.
@@ -447,6 +469,20 @@ Survey survey_from_json(const std::string& text) {
     survey.ranges = ranges_from(f.field("ranges"), "ranges");
   }
   survey.summary = summary_from(f.field("summary"), "summary");
+  if (f.has("range_calibration")) {
+    const Json& calibration = f.array("range_calibration");
+    for (std::size_t i = 0; i < calibration.size(); ++i) {
+      Fields c(calibration[i], "range_calibration[" + std::to_string(i) + "]");
+      RangeCalibrationResult r;
+      r.name = c.string("name");
+      r.scope = c.string("scope");
+      r.value = c.real("value");
+      r.sigma = c.real("sigma");
+      r.unit = c.string("unit");
+      c.no_others();
+      survey.range_calibration.push_back(r);
+    }
+  }
   f.no_others();
   return survey;
 }

@@ -913,6 +913,30 @@ TEST_F(CliPlaza1, AlignOnASiteWithKnownCoordinatesIsRefused) {
   EXPECT_NE(run.err.find("--align"), std::string::npos) << run.err;
 }
 
+// Real-world effects on: the site file asks for offset and scale, the solve
+// writes calibration.json next to the table and names both in its line.
+TEST_F(CliSolve, RealEffectsWriteCalibrationJsonNextToTheTable) {
+  const std::string out = (work_ / "real").string();
+  const RunResult simulated =
+      Run({"simulate", "--kind", "seed", "--seed", "3", "--effects", "real", "--out", out});
+  ASSERT_EQ(simulated.status, kExitOk) << simulated.err;
+  const std::string site = ReadFile(fs::path(out) / "site.toml");
+  EXPECT_NE(site.find("range_offset = \"global\""), std::string::npos) << site;
+  EXPECT_NE(site.find("range_scale = true"), std::string::npos) << site;
+  const std::string table = (fs::path(out) / "table.csv").string();
+  const RunResult run = Run({"solve", "--drive", (fs::path(out) / "drive.csv").string(), "--site",
+                             (fs::path(out) / "site.toml").string(), "--out", table, "--quiet"});
+  ASSERT_EQ(run.status, kExitOk) << "stdout: " << run.out << "stderr: " << run.err;
+  EXPECT_NE(run.out.find("range offset +0.1"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("range scale 1.00"), std::string::npos) << run.out;
+  const std::string json = ReadFile(fs::path(out) / "calibration.json");
+  EXPECT_NE(json.find("\"name\": \"range offset\", \"scope\": \"all transponders\""),
+            std::string::npos)
+      << json;
+  EXPECT_NE(json.find("\"name\": \"range scale\""), std::string::npos) << json;
+  EXPECT_NE(json.find("\"unit\": \"m\""), std::string::npos) << json;
+}
+
 class CliHelp : public CliTest {};
 
 TEST_F(CliHelp, TopLevelHelpExitsZero) {

@@ -583,11 +583,32 @@ TEST(IoSiteToml, RejectsUnknownKeys) {
                      "antenna_height_m, transponder_height_m, tolerance_m, range_sigma_m)");
 }
 
-TEST(IoSiteToml, AcceptsTheReservedCalibrationTable) {
-  const Site site = parse_site_toml(
-      kMinimalSite + "[calibration]\nrange_offset = \"per-unit\"\nrange_scale = true\n", "s.toml");
-  EXPECT_EQ(site.tolerance_m, 0.15);
-  EXPECT_NO_THROW(parse_site_toml(kMinimalSite + "[calibration]\n", "s.toml"));
+TEST(IoSiteToml, ReadsTheCalibrationTable) {
+  const Site none = parse_site_toml(kMinimalSite, "s.toml");
+  EXPECT_EQ(none.range_offset, RangeOffsetModel::kNone);
+  EXPECT_FALSE(none.range_scale);
+  EXPECT_EQ(parse_site_toml(kMinimalSite + "[calibration]\n", "s.toml").range_offset,
+            RangeOffsetModel::kNone);
+  const Site global = parse_site_toml(
+      kMinimalSite + "[calibration]\nrange_offset = \"global\"\nrange_scale = true\n", "s.toml");
+  EXPECT_EQ(global.range_offset, RangeOffsetModel::kGlobal);
+  EXPECT_TRUE(global.range_scale);
+  const Site each = parse_site_toml(
+      kMinimalSite + "[calibration]\nrange_offset = \"per_transponder\"\n", "s.toml");
+  EXPECT_EQ(each.range_offset, RangeOffsetModel::kPerTransponder);
+  EXPECT_FALSE(each.range_scale);
+  // The writer keeps what the reader read.
+  const Site again = parse_site_toml(format_site_toml(global), "again.toml");
+  EXPECT_EQ(again.range_offset, RangeOffsetModel::kGlobal);
+  EXPECT_TRUE(again.range_scale);
+}
+
+TEST(IoSiteToml, RefusesAnUnknownRangeOffsetModel) {
+  EXPECT_INPUT_ERROR(
+      parse_site_toml(kMinimalSite + "[calibration]\nrange_offset = \"per-unit\"\n", "s.toml"),
+      "s.toml", 6, "calibration.range_offset",
+      "s.toml:6: field 'calibration.range_offset': expected \"none\", \"global\" or "
+      "\"per_transponder\", got \"per-unit\"");
 }
 
 TEST(IoSiteToml, ChecksTheKeysOfTheCalibrationTable) {

@@ -34,6 +34,7 @@ TEST(RangeResults, OnePerRangeCountedAsTheTableCountsThem) {
   std::map<int, Counts> per_transponder;
   int unit_errors = 0;
   int outliers = 0;
+  int multipath = 0;
   int longer = 0;
   for (std::size_t i = 0; i < ranges.size(); ++i) {
     const RangeResult& r = survey.ranges[i];
@@ -62,10 +63,16 @@ TEST(RangeResults, OnePerRangeCountedAsTheTableCountsThem) {
       case RangeUse::kNotLocated:
         EXPECT_TRUE(std::isnan(r.residual_m));
         break;
+      case RangeUse::kMultipath:
+        // Far above its range series before the solve: rejected like an outlier.
+        ++c.rejected;
+        ++multipath;
+        break;
     }
   }
   EXPECT_GT(unit_errors, 0);
   EXPECT_GT(outliers, 0);
+  EXPECT_EQ(multipath, survey.summary.ranges_multipath);
   // Multipath lengthens the path: measured minus predicted is positive.
   EXPECT_GT(longer, outliers * 8 / 10) << longer << " of " << outliers;
 

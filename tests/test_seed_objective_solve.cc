@@ -86,15 +86,16 @@ TEST(SeedObjectiveSolve, GradientVanishesAtTheReturnedPoint) {
       state.position_active[k] = 1;
     }
   }
-  // The ranges the survey used: the screened ones, which F was minimised over.
-  // They are the ranges within the residual test's limit at the solution.
+  // The ranges the survey used, which F was minimised over: its per-range
+  // results say which (the residual test's and the series filter's
+  // rejections both left out).
+  ASSERT_EQ(survey.ranges.size(), simulation.drive.ranges.size());
   std::vector<char> used(problem.num_obs(), 0);
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      const double e =
-          internal::predicted_range(problem, state, problem.obs[o], k) - problem.obs[o].range_m;
-      used[o] = std::abs(e) < 4.0 * simulation.site.range_sigma_m ? 1 : 0;
-    }
+  for (int o = 0; o < problem.num_obs(); ++o) {
+    used[o] =
+        survey.ranges[static_cast<std::size_t>(problem.obs[o].drive_index)].use == RangeUse::kUsed
+            ? 1
+            : 0;
   }
   const internal::ActiveSet active =
       internal::ActiveSet::from_state(problem, state, used, /*fix_known=*/false);

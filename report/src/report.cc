@@ -48,6 +48,7 @@ Use use_of(RangeUse use) {
     case RangeUse::kUnitError:
       return Use::kUnitError;
     case RangeUse::kOutlier:
+    case RangeUse::kMultipath:  // rejected before the solve instead of after it
       return Use::kOutlier;
     case RangeUse::kNotLocated:
       return Use::kNotLocated;

@@ -266,10 +266,8 @@ void read_transponders(const toml::node& node, Site* site, Problems* problems) {
   }
 }
 
-// [calibration] is reserved for range corrections that are not implemented
-// yet. Files written for that feature are accepted now, and their keys are
-// still checked so a typo there is not silently waved through later.
-void check_calibration_table(const toml::node& node, Problems* problems) {
+// [calibration]: which constant range errors the solver estimates.
+void read_calibration_table(const toml::node& node, Site* site, Problems* problems) {
   const toml::table* table = node.as_table();
   if (table == nullptr) {
     problems->add(line_of(node), "calibration",
@@ -277,8 +275,19 @@ void check_calibration_table(const toml::node& node, Problems* problems) {
     return;
   }
   TableReader reader(*table, "calibration", problems);
-  reader.string("range_offset");
-  reader.boolean("range_scale");
+  if (const std::optional<std::string> offset = reader.string("range_offset")) {
+    if (*offset == "none") {
+      site->range_offset = RangeOffsetModel::kNone;
+    } else if (*offset == "global") {
+      site->range_offset = RangeOffsetModel::kGlobal;
+    } else if (*offset == "per_transponder") {
+      site->range_offset = RangeOffsetModel::kPerTransponder;
+    } else {
+      reader.fail(*table->get("range_offset"), "range_offset",
+                  "expected \"none\", \"global\" or \"per_transponder\", got \"" + *offset + "\"");
+    }
+  }
+  site->range_scale = reader.boolean("range_scale").value_or(false);
   reader.report_unknown_keys();
 }
 
@@ -354,7 +363,7 @@ Site parse_site_toml(const std::string& text, const std::string& source_name) {
     } else if (key == "transponder") {
       read_transponders(node, &site, &problems);
     } else if (key == "calibration") {
-      check_calibration_table(node, &problems);
+      read_calibration_table(node, &site, &problems);
     } else {
       problems.add(line_of(key), std::string(key.str()),
                    "unknown key (known keys: site, transponder, calibration)");
@@ -378,6 +387,15 @@ std::string format_site_toml(const Site& site) {
   text += "transponder_height_m = " + format_number(site.transponder_height_m) + "\n";
   text += "tolerance_m = " + format_number(site.tolerance_m) + "\n";
   text += "range_sigma_m = " + format_number(site.range_sigma_m) + "\n";
+  if (site.range_offset != RangeOffsetModel::kNone || site.range_scale) {
+    const char* offset = site.range_offset == RangeOffsetModel::kGlobal ? "global"
+                         : site.range_offset == RangeOffsetModel::kPerTransponder
+                             ? "per_transponder"
+                             : "none";
+    text += "\n[calibration]\n";
+    text += std::string("range_offset = \"") + offset + "\"\n";
+    text += std::string("range_scale = ") + (site.range_scale ? "true" : "false") + "\n";
+  }
   for (const TransponderSpec& spec : site.transponders) {
     text += "\n[[transponder]]\n";
     text += "id = " + std::to_string(spec.id) + "\n";

@@ -33,6 +33,8 @@ const char* to_string(RangeUse use) {
       return "outlier";
     case RangeUse::kNotLocated:
       return "not_located";
+    case RangeUse::kMultipath:
+      return "multipath";
   }
   return "?";
 }
@@ -114,6 +116,12 @@ std::string Summary::one_line() const {
                 residual_rms_m, total_seconds, start_seconds, transponders_ok, transponders_poor,
                 transponders_unobservable, transponders_known, ranges_used, ranges_rejected);
   std::string line = buffer;
+  if (ranges_multipath > 0) {
+    line += " (" + std::to_string(ranges_multipath) + " as multipath before the solve)";
+  }
+  if (!calibration.empty()) {
+    line += "; " + calibration;
+  }
   if (attempts > 1) {
     line += "; " + std::to_string(attempts) + " start attempts";
   }

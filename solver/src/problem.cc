@@ -137,6 +137,7 @@ Problem build_problem(const Drive& drive, const Site& site) {
     problem.obs[slot] = Observation{transponder_index[r.transponder], r.range_m, i};
     problem.obs_cycle[slot] = k;
   }
+  problem.multipath.assign(problem.obs.size(), 0);
   if (problem.obs.empty()) {
     throw InputError(drive_name, 0, "error_code",
                      "every range of the drive is flagged by the unit (error_code != 0)");

@@ -37,6 +37,9 @@ struct Problem {
   std::vector<Observation> obs;
   std::vector<int> obs_cycle;        // cycle index of each observation
   std::vector<int> flagged_by_unit;  // per transponder: ranges with error_code != 0
+  // Per observation: far above its transponder's range series (range_series.h),
+  // never used. All zero unless the solve filtered the series.
+  std::vector<char> multipath;
 
   int num_transponders() const { return static_cast<int>(transponder_ids.size()); }
   int num_cycles() const { return static_cast<int>(cycle_ids.size()); }

@@ -645,6 +645,15 @@ void validate(const SimulationOptions& o) {
   if (o.gross_outlier_probability + o.unit_error_probability > 1.0) {
     fail("gross_outlier_probability + unit_error_probability: must not exceed 1");
   }
+  if (!(std::abs(o.range_offset_m) <= 10.0)) {
+    fail("range_offset_m: must be within +-10 m");
+  }
+  if (!(o.range_scale >= 0.9 && o.range_scale <= 1.1)) {
+    fail("range_scale: must be in [0.9, 1.1]");
+  }
+  if (!(o.poll_share >= 0.0 && o.poll_share < 1.0)) {
+    fail("poll_share: must be in [0, 1)");
+  }
   if (!(o.multipath_min_m >= 0.0 && o.multipath_max_m >= o.multipath_min_m &&
         std::isfinite(o.multipath_max_m))) {
     fail("multipath_min_m, multipath_max_m: need 0 <= min <= max");
@@ -762,6 +771,33 @@ void make_asynchronous(const Layout& layout, const std::vector<int>& ids, Simula
 
 }  // namespace
 
+bool apply_effects(const std::string& name, SimulationOptions* options) {
+  const SimulationOptions defaults;
+  if (name == "default" || name == "clean" || name == "real") {
+    options->multipath_fraction = defaults.multipath_fraction;
+    options->gross_outlier_probability = defaults.gross_outlier_probability;
+    options->unit_error_probability = defaults.unit_error_probability;
+    options->dropout_probability = defaults.dropout_probability;
+    options->range_offset_m = defaults.range_offset_m;
+    options->range_scale = defaults.range_scale;
+    options->poll_share = defaults.poll_share;
+  } else {
+    return false;
+  }
+  if (name == "clean") {
+    options->multipath_fraction = 0.0;
+    options->gross_outlier_probability = 0.0;
+    options->unit_error_probability = 0.0;
+  } else if (name == "real") {
+    options->range_offset_m = 0.2;
+    options->range_scale = 1.002;
+    options->poll_share = 0.8;
+    options->multipath_fraction = 0.10;
+    options->gross_outlier_probability = 0.005;
+  }
+  return true;
+}
+
 Simulation simulate(const SimulationOptions& options) {
   validate(options);
   Random layout_random(options.seed, options.kind, Stream::kLayout);
@@ -800,6 +836,11 @@ Simulation simulate(const SimulationOptions& options) {
   site.transponder_height_m = layout.transponder_height_m;
   site.tolerance_m = 0.15;
   site.range_sigma_m = options.range_sigma_m;
+  // The site asks the solver for the corrections this unit needs.
+  if (options.range_offset_m != 0.0) {
+    site.range_offset = RangeOffsetModel::kGlobal;
+  }
+  site.range_scale = options.range_scale != 1.0;
   for (std::size_t i = 0; i < count; ++i) {
     const PlannedTransponder& t = layout.transponders[i];
     TransponderSpec spec;
@@ -887,6 +928,21 @@ Simulation simulate(const SimulationOptions& options) {
     std::sort(answered.begin(), answered.end(), [&ids](const Sighting& a, const Sighting& b) {
       return ids[a.transponder] < ids[b.transponder];
     });
+    if (options.poll_share > 0.0) {
+      // One after another in id order, each measured where the antenna is at its own instant.
+      const double slot = options.poll_share / (layout.rate_hz * options.max_visible);
+      for (std::size_t j = 0; j < answered.size(); ++j) {
+        Sighting& sighting = answered[j];
+        sighting.time_s = std::round((time_s + slot * static_cast<double>(j)) * 1e4) / 1e4;
+        const Vec2 path_point =
+            layout.path.at(layout.speed_mps * (sighting.time_s - 1.0 / layout.rate_hz));
+        const Vec2 there{round_to_format(path_point.x), round_to_format(path_point.y)};
+        const Vec2 d = layout.transponders[sighting.transponder].position - there;
+        const double dh =
+            layout.antenna_height_m - layout.transponders[sighting.transponder].height_m;
+        sighting.true_range_m = std::sqrt(d.x * d.x + d.y * d.y + dh * dh);
+      }
+    }
     sightings.insert(sightings.end(), answered.begin(), answered.end());
   }
 
@@ -919,7 +975,8 @@ Simulation simulate(const SimulationOptions& options) {
       m.range_m = noise.uniform(0.5, 150.0);
       level -= noise.uniform(0.0, 6.0);
     } else {
-      m.range_m = s.true_range_m + s.multipath_m + options.range_sigma_m * noise.normal();
+      m.range_m = options.range_scale * s.true_range_m + options.range_offset_m + s.multipath_m +
+                  options.range_sigma_m * noise.normal();
       if (s.multipath_m > 0.0) {
         level -= noise.uniform(3.0, 9.0);
       }

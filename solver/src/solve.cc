@@ -16,6 +16,8 @@
 #include "multilateration.h"
 #include "objectives.h"
 #include "problem.h"
+#include "range_calibration.h"
+#include "range_series.h"
 #include "start_values.h"
 #include "uncertainty.h"
 
@@ -227,7 +229,12 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
   Summary& summary = result.summary;
   State& state = result.state;
   std::vector<char>& allowed = result.allowed;
-  allowed.assign(problem.num_obs(), 1);
+  // Ranges the series filter took for multipath never enter, not even the start.
+  std::vector<char> base_allowed(problem.num_obs(), 1);
+  for (int o = 0; o < problem.num_obs(); ++o) {
+    base_allowed[o] = problem.multipath[o] != 0 ? 0 : 1;
+  }
+  allowed = base_allowed;
   const auto started = std::chrono::steady_clock::now();
   report("start values", 0.0);
   internal::StartOptions start_options;
@@ -295,7 +302,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     constexpr double kMisplacedShare = 0.25;
     if (internal::relocate_mostly_rejected(problem, allowed, kMisplacedShare, flip_scale, &state) >
         0) {
-      std::fill(allowed.begin(), allowed.end(), 1);
+      allowed = base_allowed;
       screen();
       summary.ranges_rejected =
           reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
@@ -349,6 +356,138 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
   return result;
 }
 
+// The attempts of the pipeline on one problem: the first that converges, or
+// the first attempt's result with its reason if none does.
+Attempt run_attempts(const Problem& problem, const Site& site, const SolveOptions& options,
+                     const ProgressCallback& progress, const std::string& pass,
+                     double* start_seconds) {
+  // A start grown from the wrong corner of the drive can settle in a wrong but
+  // self-consistent reconstruction, which the consistency test refuses; the
+  // next attempt grows from a seed block elsewhere. The first attempt's
+  // reason is kept if none succeeds.
+  constexpr int kAttempts = 3;
+  internal::BlockCachePtr cache;
+  Attempt chosen;
+  for (int attempt = 0; attempt < kAttempts; ++attempt) {
+    auto report = [&](const char* stage, double fraction) {
+      if (progress) {
+        progress(pass + (attempt == 0 ? std::string(stage)
+                                      : std::string(stage) + " (attempt " +
+                                            std::to_string(attempt + 1) + ")"),
+                 0.9 * fraction);
+      }
+    };
+    Attempt result = run_attempt(problem, site, options, attempt, &cache, report);
+    *start_seconds += result.summary.start_seconds;
+    if (result.start_exhausted) {
+      break;
+    }
+    const bool converged = result.summary.termination == TerminationType::kConvergence;
+    if (attempt == 0 || converged) {
+      result.summary.attempts = attempt + 1;
+      chosen = std::move(result);
+    }
+    if (converged) {
+      break;
+    }
+  }
+  return chosen;
+}
+
+// A wrong known coordinate (a typo, a moved transponder) is held by the
+// solve and absorbed: the geometry bends to it and the residual test throws
+// out the ranges that disagree. Freed one at a time, each known coordinate
+// is placed by the ranges alone; one that lands far from its stated value is
+// named. With the frame's one redundant value the ranges cannot say which of
+// the known values is wrong, only that they disagree: every coordinate that
+// moved is listed, the one that moved most first.
+void check_known_coordinates(const Problem& problem, const Site& site, const SolveOptions& options,
+                             const State& solved) {
+  const double sigma = site.range_sigma_m;
+  const double limit = std::max(site.tolerance_m, 10.0 * sigma);
+  std::vector<char> allowed(problem.num_obs(), 1);
+  for (int o = 0; o < problem.num_obs(); ++o) {
+    allowed[o] = problem.multipath[o] != 0 ? 0 : 1;
+  }
+  struct Moved {
+    int t = 0;
+    int axis = 0;
+    double by = 0.0;
+  };
+  std::vector<Moved> moved;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    for (int axis = 0; axis < 2; ++axis) {
+      if (!problem.fixed[t][axis] || solved.transponder_active[t] == 0) {
+        continue;
+      }
+      Problem freed = problem;
+      freed.fixed[t][axis] = false;
+      State state = solved;
+      std::string solver_name;
+      const internal::LmResult lm = run_refinement(freed, options, Objective::kRange, Loss::kCauchy,
+                                                   allowed, sigma, &state, &solver_name);
+      if (lm.termination == TerminationType::kFailure || !state.transponder[t].allFinite()) {
+        continue;
+      }
+      const double by = state.transponder[t](axis) - problem.known[t](axis);
+      if (std::abs(by) > limit) {
+        moved.push_back({t, axis, by});
+      }
+    }
+  }
+  if (moved.empty()) {
+    return;
+  }
+  std::sort(moved.begin(), moved.end(),
+            [](const Moved& a, const Moved& b) { return std::abs(a.by) > std::abs(b.by); });
+  const Moved& worst = moved.front();
+  const int id = problem.transponder_ids[worst.t];
+  const TransponderSpec* spec = site.find(id);
+  const char* axis_name = worst.axis == 0 ? "x" : "y";
+  char detail[320];
+  std::snprintf(detail, sizeof detail,
+                "transponder %d: the ranges put %s at %.3f m, %.3f m from the known %.3f m (limit "
+                "%.3f m): a wrong or moved known coordinate",
+                id, axis_name, problem.known[worst.t](worst.axis) + worst.by, worst.by,
+                problem.known[worst.t](worst.axis), limit);
+  std::string message = detail;
+  if (moved.size() > 1) {
+    message += "; the ranges also disagree with";
+    for (std::size_t i = 1; i < moved.size(); ++i) {
+      std::snprintf(detail, sizeof detail, "%s %s of transponder %d (%.3f m)", i > 1 ? "," : "",
+                    moved[i].axis == 0 ? "x" : "y", problem.transponder_ids[moved[i].t],
+                    moved[i].by);
+      message += detail;
+    }
+    message += " (one of them is wrong; check each)";
+  }
+  throw InputError(site.source.empty() ? "site" : site.source,
+                   spec != nullptr ? spec->source_line : 0,
+                   std::string("transponder.") + axis_name + "_m", message);
+}
+
+bool has_state(const Problem& problem, const Attempt& attempt) {
+  return attempt.state.position_active.size() == problem.cycle_ids.size() &&
+         std::any_of(attempt.state.position_active.begin(), attempt.state.position_active.end(),
+                     [](char a) { return a != 0; });
+}
+
+std::string describe(const std::vector<RangeCalibrationResult>& results) {
+  std::string text;
+  char buffer[160];
+  for (const RangeCalibrationResult& r : results) {
+    if (r.unit == "m") {
+      std::snprintf(buffer, sizeof buffer, "%s %+.4f +- %.4f m (%s)", r.name.c_str(), r.value,
+                    r.sigma, r.scope.c_str());
+    } else {
+      std::snprintf(buffer, sizeof buffer, "%s %.6f +- %.6f (%s)", r.name.c_str(), r.value, r.sigma,
+                    r.scope.c_str());
+    }
+    text += (text.empty() ? "" : ", ") + std::string(buffer);
+  }
+  return text;
+}
+
 }  // namespace
 
 Survey solve(const Drive& drive, const Site& site, const SolveOptions& options,
@@ -367,38 +506,108 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
     return internal::solve_continuous(drive, site, odometry, options, progress);
   }
   const auto started = std::chrono::steady_clock::now();
-  const Problem problem = internal::build_problem(drive, site);
+  // Before any geometry: multipath far above each transponder's range series,
+  // and ranges polled during a cycle moved along it to the cycle's instant.
+  internal::RangeSeriesOptions series_options;
+  series_options.range_sigma_m = site.range_sigma_m;
+  const internal::RangeSeries series = internal::filter_range_series(drive, series_options);
+  Drive aligned = drive;
+  for (std::size_t i = 0; i < aligned.ranges.size(); ++i) {
+    aligned.ranges[i].range_m = series.aligned_range_m[i];
+  }
+  Problem raw = internal::build_problem(aligned, site);
+  for (int o = 0; o < raw.num_obs(); ++o) {
+    raw.multipath[o] = series.multipath[static_cast<std::size_t>(raw.obs[o].drive_index)];
+  }
 
-  // A start grown from the wrong corner of the drive can settle in a wrong but
-  // self-consistent reconstruction, which the consistency test refuses; the
-  // next attempt grows from a seed block elsewhere. The first attempt's
-  // reason is kept if none succeeds.
-  constexpr int kAttempts = 3;
-  internal::BlockCachePtr cache;
-  Attempt chosen;
   double start_seconds = 0.0;
-  for (int attempt = 0; attempt < kAttempts; ++attempt) {
-    auto report = [&](const char* stage, double fraction) {
-      if (progress) {
-        progress(attempt == 0
-                     ? std::string(stage)
-                     : std::string(stage) + " (attempt " + std::to_string(attempt + 1) + ")",
-                 0.9 * fraction);
+  Problem problem = raw;
+  Attempt chosen = run_attempts(problem, site, options, progress, "", &start_seconds);
+
+  // A second pass on better ranges: those polled during a cycle moved to its
+  // instant along the reconstructed drive (the series curve is coarse where a
+  // transponder answers rarely), the range offset and scale estimated jointly
+  // with the geometry and taken out. The pipeline runs again on the corrected
+  // ranges (its residual test and consistency check then see true ranges),
+  // and the calibration is refined jointly once more from its result.
+  const bool calibrate = site.range_offset != RangeOffsetModel::kNone || site.range_scale;
+  std::vector<RangeCalibrationResult> calibration_results;
+  std::vector<Mat2> joint_covariance;
+  if ((calibrate || series.polled_within_cycle) && has_state(problem, chosen)) {
+    const internal::RobustLoss loss{options.loss, options.loss_scale_sigmas * site.range_sigma_m};
+    Problem measured = internal::build_problem(drive, site);
+    measured.multipath = raw.multipath;
+    const Problem aligned_problem = raw;
+    internal::RangeCalibration calibration = internal::RangeCalibration::identity(raw);
+    internal::RangeCalibrationEstimate estimate;
+    auto refuse_if_unobservable = [&]() {
+      if (!estimate.message.empty()) {
+        throw InputError(site.source.empty() ? "site" : site.source, 0, estimate.field,
+                         estimate.message);
       }
     };
-    Attempt result = run_attempt(problem, site, options, attempt, &cache, report);
-    start_seconds += result.summary.start_seconds;
-    if (result.start_exhausted) {
-      break;
+    // A first reconstruction on ranges 0.2 m long may itself be off, and so
+    // its calibration: passes repeat until the calibration settles.
+    constexpr int kMaxPasses = 3;
+    for (int pass = 0; pass < kMaxPasses; ++pass) {
+      // Only a consistent reconstruction knows the drive well enough to move
+      // ranges along it; before that the series curve's alignment stands.
+      if (series.polled_within_cycle &&
+          chosen.summary.termination == TerminationType::kConvergence) {
+        raw = internal::motion_corrected_problem(measured, aligned_problem, drive, chosen.state);
+      }
+      const internal::RangeCalibration before = calibration;
+      if (calibrate) {
+        // From a first reconstruction on uncorrected ranges the scale, weakly
+        // observed on a small site (a similarity of the geometry nearly
+        // absorbs it), can land in a wrong minimum: the offset, the larger
+        // error, is taken out first and the scale joins from the second pass.
+        Site first_site = site;
+        if (pass == 0 && site.range_offset != RangeOffsetModel::kNone) {
+          first_site.range_scale = false;
+        }
+        internal::State first = chosen.state;
+        estimate = internal::estimate_range_calibration(raw, first_site, chosen.allowed, loss,
+                                                        &first, &calibration);
+        refuse_if_unobservable();
+      }
+      double change = std::abs(calibration.scale - before.scale) * 100.0;
+      for (std::size_t t = 0; t < calibration.offset_m.size(); ++t) {
+        change = std::max(change, std::abs(calibration.offset_m[t] - before.offset_m[t]));
+      }
+      const bool settled =
+          pass > 0 && change < 0.01 && chosen.summary.termination == TerminationType::kConvergence;
+      const bool moved =
+          series.polled_within_cycle && chosen.summary.termination == TerminationType::kConvergence;
+      if ((settled || !calibrate) && !moved) {
+        break;  // nothing new to run the pipeline on
+      }
+      problem = internal::corrected_problem(raw, calibration);
+      Attempt again =
+          run_attempts(problem, site, options, progress, "second pass: ", &start_seconds);
+      if (!has_state(problem, again)) {
+        chosen = std::move(again);
+        break;
+      }
+      chosen = std::move(again);
+      if (settled || (!calibrate && pass == 0)) {
+        break;
+      }
     }
-    const bool converged = result.summary.termination == TerminationType::kConvergence;
-    if (attempt == 0 || converged) {
-      result.summary.attempts = attempt + 1;
-      chosen = std::move(result);
+    if (calibrate && has_state(problem, chosen)) {
+      estimate = internal::estimate_range_calibration(raw, site, chosen.allowed, loss,
+                                                      &chosen.state, &calibration);
+      refuse_if_unobservable();
+      problem = internal::corrected_problem(raw, calibration);
     }
-    if (converged) {
-      break;
+    if (calibrate) {
+      calibration_results = estimate.results;
+      joint_covariance = estimate.transponder_covariance;
     }
+  }
+
+  if (chosen.summary.termination == TerminationType::kConvergence) {
+    check_known_coordinates(problem, site, options, chosen.state);
   }
 
   Survey survey;
@@ -411,14 +620,29 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
   if (progress) {
     progress("covariance", 0.9);
   }
-  internal::fill_results(problem, site, chosen.state, chosen.allowed, options, &survey);
+  internal::fill_results(problem, site, chosen.state, chosen.allowed, options, &survey,
+                         joint_covariance.empty() ? nullptr : &joint_covariance);
+  if (!calibration_results.empty()) {
+    // Stated at the range sigma; scaled up as the transponders' when the residuals say worse.
+    const double inflation = std::sqrt(std::max(1.0, summary.variance_factor));
+    for (RangeCalibrationResult& r : calibration_results) {
+      r.sigma *= inflation;
+    }
+    survey.range_calibration = calibration_results;
+    summary.calibration = describe(calibration_results);
+  }
   internal::fill_range_results(problem, drive, chosen.state, chosen.allowed, &survey);
   // Every pass of the residual test counted only what it removed itself; the
   // summary counts every range rejected in the end, as the table's rows do.
   summary.ranges_rejected = 0;
+  summary.ranges_multipath = 0;
   for (const RangeResult& range : survey.ranges) {
-    summary.ranges_rejected +=
-        range.use == RangeUse::kOutlier || range.use == RangeUse::kUnitError ? 1 : 0;
+    summary.ranges_rejected += range.use == RangeUse::kOutlier ||
+                                       range.use == RangeUse::kUnitError ||
+                                       range.use == RangeUse::kMultipath
+                                   ? 1
+                                   : 0;
+    summary.ranges_multipath += range.use == RangeUse::kMultipath ? 1 : 0;
   }
   if (summary.termination != TerminationType::kConvergence) {
     // A refused survey reports no positions: a caller reading the rows alone

@@ -101,7 +101,8 @@ double error_radius(const Mat2& covariance, double probability) {
 }
 
 void fill_results(const Problem& problem, const Site& site, const State& state,
-                  const std::vector<char>& allowed, const SolveOptions& options, Survey* survey) {
+                  const std::vector<char>& allowed, const SolveOptions& options, Survey* survey,
+                  const std::vector<Mat2>* joint_covariance) {
   const int p = problem.num_transponders();
   Summary& summary = survey->summary;
   const double sigma = site.range_sigma_m;
@@ -153,6 +154,9 @@ void fill_results(const Problem& problem, const Site& site, const State& state,
     SchurSolver solver(problem, active, options.linear_solver, options.dense_limit,
                        options.threads);
     covariance_ok = solver.transponder_covariance(system, &covariance);
+    if (covariance_ok && joint_covariance != nullptr) {
+      covariance = *joint_covariance;
+    }
   }
   const int redundancy = total_used - unknowns;
   const double sigma0_squared = redundancy > 0 ? total_squares / redundancy : sigma * sigma;
@@ -284,7 +288,7 @@ void fill_range_results(const Problem& problem, const Drive& drive, const State&
       // As in fill_results: a range the residual test removed counts as
       // rejected whether or not its ends were located in the end.
       if (allowed[o] == 0) {
-        result.use = RangeUse::kOutlier;
+        result.use = problem.multipath[o] != 0 ? RangeUse::kMultipath : RangeUse::kOutlier;
       } else if (located) {
         result.use = RangeUse::kUsed;
       }

@@ -20,8 +20,12 @@ double error_radius(const Mat2& covariance, double probability);
 // a piece ending wherever the position jumps further than the vehicle moves.
 void drop_short_track_pieces(std::vector<PositionResult>* trajectory);
 
+// `joint_covariance`, if given, replaces the transponder covariance of the
+// reduced system (in units of the range variance): the range calibration's
+// uncertainty marginalised in.
 void fill_results(const Problem& problem, const Site& site, const State& state,
-                  const std::vector<char>& allowed, const SolveOptions& options, Survey* survey);
+                  const std::vector<char>& allowed, const SolveOptions& options, Survey* survey,
+                  const std::vector<Mat2>* joint_covariance = nullptr);
 
 // Survey::ranges: what became of every range of `drive` (the drive `problem`
 // was built from), with the same rules of used and rejected as fill_results.

@@ -93,7 +93,33 @@ void ExpectSameSurvey(const Survey& actual, const Survey& expected) {
   EXPECT_SAME(a.residual_rms_m, e.residual_rms_m);
   EXPECT_SAME(a.variance_factor, e.variance_factor);
   EXPECT_SAME(a.unexplained_cycle_share, e.unexplained_cycle_share);
+  EXPECT_EQ(a.ranges_multipath, e.ranges_multipath);
+  EXPECT_EQ(a.calibration, e.calibration);
   EXPECT_EQ(a.one_line(), e.one_line());
+}
+
+TEST(SurveyJson, RangeCalibrationRoundTrips) {
+  Survey survey;
+  survey.summary.ranges_multipath = 12;
+  survey.summary.calibration = "range offset +0.2000 +- 0.0010 m (all transponders)";
+  survey.range_calibration.push_back({"range offset", "all transponders", 0.2, 0.001, "m"});
+  survey.range_calibration.push_back({"range scale", "all transponders", 1.002, 4e-5, ""});
+  const Survey back = survey_from_json(survey_to_json(survey));
+  EXPECT_EQ(back.summary.ranges_multipath, 12);
+  EXPECT_EQ(back.summary.calibration, survey.summary.calibration);
+  ASSERT_EQ(back.range_calibration.size(), 2u);
+  EXPECT_EQ(back.range_calibration[1].name, "range scale");
+  EXPECT_EQ(back.range_calibration[1].unit, "");
+  EXPECT_DOUBLE_EQ(back.range_calibration[0].value, 0.2);
+  EXPECT_DOUBLE_EQ(back.range_calibration[1].sigma, 4e-5);
+  // A survey stored before these fields existed still reads, without them.
+  Json old = Json::parse(survey_to_json(survey));
+  old.erase("range_calibration");
+  old["summary"].erase("ranges_multipath");
+  old["summary"].erase("calibration");
+  const Survey older = survey_from_json(old.dump());
+  EXPECT_TRUE(older.range_calibration.empty());
+  EXPECT_EQ(older.summary.ranges_multipath, 0);
 }
 
 TEST(SurveyJson, RoundTripOfASolvedSite) {
@@ -297,7 +323,7 @@ TEST(SurveyJson, BadFieldsAreNamedByTheirPath) {
                  "format_version: unsupported version 0 (this program reads 1 to 2)");
   ExpectBadField([](Json& j) { j["ranges"]["use"][1] = "maybe"; },
                  "ranges.use[1]: unknown range use 'maybe' (known: used, unit_error, outlier, "
-                 "not_located)");
+                 "not_located, multipath)");
   ExpectBadField([](Json& j) { j["ranges"]["use"][0] = 3; },
                  "ranges.use[0]: expected a string, got 3");
   ExpectBadField([](Json& j) { j["ranges"]["drive_index"][2] = -1; },

@@ -6,6 +6,7 @@
 #include "block_system.h"
 #include "objectives.h"
 #include "problem.h"
+#include "range_calibration.h"
 
 namespace lprcal::testing {
 
@@ -60,6 +61,57 @@ CramerRaoBound cramer_rao_bound(const Simulation& simulation) {
   int count = 0;
   for (int t = 0; t < problem.num_transponders(); ++t) {
     const double trace = sigma * sigma * covariance[t].trace();
+    bound.per_transponder_m.push_back(std::sqrt(trace));
+    if (!problem.fully_known(t)) {
+      sum += trace;
+      ++count;
+    }
+  }
+  bound.rms_m = count > 0 ? std::sqrt(sum / count) : 0.0;
+  return bound;
+}
+
+CramerRaoBound cramer_rao_bound_calibrated(const SimulationOptions& options) {
+  SimulationOptions at_instant = options;
+  at_instant.poll_share = 0.0;
+  const Simulation simulation = simulate(at_instant);
+  const internal::Problem problem = internal::build_problem(simulation.drive, simulation.site);
+  internal::State truth = true_state(problem, simulation);
+  const double sigma = simulation.site.range_sigma_m;
+  std::vector<char> clean(problem.num_obs(), 0);
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      const double model =
+          options.range_scale * internal::predicted_range(problem, truth, problem.obs[o], k) +
+          options.range_offset_m;
+      clean[o] = std::abs(problem.obs[o].range_m - model) <= 5.0 * sigma ? 1 : 0;
+    }
+  }
+  // Positions with fewer than three clean ranges carry no information on the transponders.
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    int count = 0;
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      count += clean[o];
+    }
+    truth.position_active[k] = count >= 3 ? 1 : 0;
+  }
+  internal::RangeCalibration calibration = internal::RangeCalibration::identity(problem);
+  for (double& offset : calibration.offset_m) {
+    offset = options.range_offset_m;
+  }
+  calibration.scale = options.range_scale;
+  const internal::RangeCalibrationEstimate estimate = internal::estimate_range_calibration(
+      problem, simulation.site, clean, internal::RobustLoss{Loss::kNone, 1.0}, &truth,
+      &calibration);
+  CramerRaoBound bound;
+  if (!estimate.ok) {
+    bound.rms_m = std::nan("");
+    return bound;
+  }
+  double sum = 0.0;
+  int count = 0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    const double trace = sigma * sigma * estimate.transponder_covariance[t].trace();
     bound.per_transponder_m.push_back(std::sqrt(trace));
     if (!problem.fully_known(t)) {
       sum += trace;

@@ -26,6 +26,14 @@ struct CramerRaoBound {
 // information any estimator could use.
 CramerRaoBound cramer_rao_bound(const Simulation& simulation);
 
+// As cramer_rao_bound, for a simulation with real-world effects: the range
+// offset and scale the site asks for are unknowns too (nuisance parameters
+// that widen the bound), and the ranges are taken as polled at the cycle's
+// instant (the same drive simulated with poll_share 0: the geometry differs
+// by the antenna's motion within a cycle, which carries no information).
+// Clean ranges are those within 5 sigma of scale * true + offset.
+CramerRaoBound cramer_rao_bound_calibrated(const SimulationOptions& options);
+
 struct SurveyErrors {
   double rms_m = 0.0;  // over transponders not fully known
   double max_m = 0.0;

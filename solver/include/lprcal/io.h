@@ -27,6 +27,8 @@ std::vector<TransponderResult> parse_table_csv(const std::string& text,
                                                const std::string& source_name);
 std::vector<TransponderResult> read_table_csv(const std::string& path);
 std::string format_trajectory_csv(const Survey& survey);
+// calibration.json: Survey::range_calibration (docs/formats.md), one object per estimate.
+std::string format_calibration_json(const Survey& survey);
 std::string format_drive_csv(const Drive& drive);
 std::string format_site_toml(const Site& site);
 

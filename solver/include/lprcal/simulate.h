@@ -30,6 +30,14 @@ struct SimulationOptions {
   double multipath_max_m = 4.0;
   double gross_outlier_probability = 0.001;
   double unit_error_probability = 0.002;  // ranges the unit flags with error_code != 0
+  // Constant range errors of the unit: measured = range_scale * true + range_offset_m (+ noise
+  // and multipath). A site with either gets the matching [calibration] entry.
+  double range_offset_m = 0.0;
+  double range_scale = 1.0;
+  // Share of the cycle period over which the transponders answering in a cycle are polled one
+  // after another, in id order (0: all at the cycle's instant). Each range then has its own
+  // time_s and is measured from where the antenna is at that instant; the cycle keeps its number.
+  double poll_share = 0.0;
   // Known coordinates of the site. false: transponder A fully, B by x, C by y, which fixes the
   // frame including its mirror image. true: the paper's example, A fully and B, C by y only;
   // the mirror image about the vertical through A stays open (the solver rejects such a site).
@@ -38,6 +46,12 @@ struct SimulationOptions {
   // instant, polled one after another across the cycle, no cycle column.
   bool asynchronous = false;
 };
+
+// Named sets of real-world effects (docs/simulator.md): "default" (the options' defaults),
+// "clean" (noise only), "real" (offset 0.2 m, scale 1.002, polling over 80 % of the cycle,
+// multipath in 10 % of the ranges, 0.5 % gross outliers). Sets the error fields of `options`,
+// leaving kind, seed and sigma; false for an unknown name.
+bool apply_effects(const std::string& name, SimulationOptions* options);
 
 struct Simulation {
   Site site;

@@ -39,12 +39,13 @@ enum class RangeUse {
   kUnitError,   // flagged by the unit (error_code != 0): never used
   kOutlier,     // rejected by the residual test (multipath, gross error)
   kNotLocated,  // its cycle or its transponder was not located, so it could not be used
+  kMultipath,   // far above its transponder's range series before the solve: never used
 };
 const char* to_string(RangeUse use);
 
 // One range of the drive and its residual after the solve. Counted per
 // transponder, kUsed is TransponderResult::ranges_used and kUnitError plus
-// kOutlier is ranges_rejected.
+// kOutlier plus kMultipath is ranges_rejected.
 struct RangeResult {
   int drive_index = 0;     // index into Drive::ranges of the drive that was solved
   std::int64_t cycle = 0;  // the range's cycle and transponder, to check the drive matches
@@ -86,7 +87,10 @@ struct Summary {
   double total_seconds = 0.0;
   int ranges_total = 0;
   int ranges_used = 0;
-  int ranges_rejected = 0;  // by the unit or as outliers: the rows' ranges_rejected summed
+  int ranges_rejected = 0;   // by the unit or as outliers: the rows' ranges_rejected summed
+  int ranges_multipath = 0;  // of those, rejected by the range-series filter before the solve
+  // The estimated range calibration in words ("" if none): value +- 1 sigma.
+  std::string calibration;
   int cycles_located = 0;
   int cycles_total = 0;
   int transponders_known = 0;

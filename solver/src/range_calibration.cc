@@ -1,0 +1,468 @@
+#include "range_calibration.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+namespace lprcal::internal {
+
+Problem corrected_problem(const Problem& raw, const RangeCalibration& calibration) {
+  Problem problem = raw;
+  for (Observation& o : problem.obs) {
+    o.range_m = (o.range_m - calibration.offset_m[o.transponder]) / calibration.scale;
+  }
+  return problem;
+}
+
+Problem motion_corrected_problem(const Problem& measured, const Problem& aligned,
+                                 const Drive& drive, const State& state) {
+  Problem problem = aligned;
+  constexpr double kWindow = 2.0;  // seconds each side
+  constexpr int kSide = 3;         // located neighbours each side
+  const int cycles = measured.num_cycles();
+  for (int k = 0; k < cycles; ++k) {
+    if (state.position_active[k] == 0 || !std::isfinite(measured.cycle_time[k])) {
+      continue;
+    }
+    const double t0 = measured.cycle_time[k];
+    // Least-squares line through the neighbours and the cycle itself: its slope.
+    double sw = 0.0;
+    double st = 0.0;
+    double stt = 0.0;
+    Vec2 sp = Vec2::Zero();
+    Vec2 stp = Vec2::Zero();
+    int sides[2] = {0, 0};
+    auto add = [&](int j) {
+      const double u = measured.cycle_time[j] - t0;
+      sw += 1.0;
+      st += u;
+      stt += u * u;
+      sp += state.position[j];
+      stp += u * state.position[j];
+    };
+    add(k);
+    for (int j = k - 1; j >= 0 && sides[0] < kSide; --j) {
+      if (!(t0 - measured.cycle_time[j] <= kWindow)) {
+        break;
+      }
+      if (state.position_active[j] != 0) {
+        add(j);
+        ++sides[0];
+      }
+    }
+    for (int j = k + 1; j < cycles && sides[1] < kSide; ++j) {
+      if (!(measured.cycle_time[j] - t0 <= kWindow)) {
+        break;
+      }
+      if (state.position_active[j] != 0) {
+        add(j);
+        ++sides[1];
+      }
+    }
+    const double denominator = sw * stt - st * st;
+    if (sides[0] + sides[1] < 2 || !(denominator > 1e-12)) {
+      continue;
+    }
+    const Vec2 velocity = (sw * stp - st * sp) / denominator;
+    for (int o = measured.cycle_begin[k]; o < measured.cycle_begin[k + 1]; ++o) {
+      Observation& obs = problem.obs[o];
+      const double time = drive.ranges[static_cast<std::size_t>(obs.drive_index)].time_s;
+      if (state.transponder_active[obs.transponder] == 0 || !std::isfinite(time)) {
+        continue;
+      }
+      const double dt = time - t0;
+      if (dt == 0.0) {
+        continue;
+      }
+      const Vec2 there = state.position[k] + dt * velocity;
+      const double dz = measured.height_difference[obs.transponder];
+      const double moved =
+          std::sqrt((state.transponder[obs.transponder] - there).squaredNorm() + dz * dz) -
+          predicted_range(measured, state, obs, k);
+      obs.range_m = measured.obs[o].range_m - moved;
+    }
+  }
+  return problem;
+}
+
+namespace {
+
+// Where each unknown sits in the reduced vector.
+struct Layout {
+  std::vector<int> coordinate;  // 2 per transponder, -1: not estimated
+  std::vector<int> offset;      // per transponder, -1: no offset of its own estimated
+  int scale = -1;
+  int size = 0;
+  std::vector<int> offset_transponder;  // per offset unknown: its transponder (-1: global)
+};
+
+Layout make_layout(const Problem& problem, const Site& site, const State& state,
+                   const std::vector<char>& used_by) {
+  Layout layout;
+  const int p = problem.num_transponders();
+  layout.coordinate.assign(2 * p, -1);
+  layout.offset.assign(p, -1);
+  for (int t = 0; t < p; ++t) {
+    if (state.transponder_active[t] == 0) {
+      continue;
+    }
+    for (int c = 0; c < 2; ++c) {
+      if (!problem.fixed[t][c]) {
+        layout.coordinate[2 * t + c] = layout.size++;
+      }
+    }
+  }
+  if (site.range_offset == RangeOffsetModel::kGlobal) {
+    const int index = layout.size++;
+    layout.offset_transponder.push_back(-1);
+    for (int t = 0; t < p; ++t) {
+      layout.offset[t] = index;
+    }
+  } else if (site.range_offset == RangeOffsetModel::kPerTransponder) {
+    for (int t = 0; t < p; ++t) {
+      if (state.transponder_active[t] != 0 && used_by[t] != 0) {
+        layout.offset[t] = layout.size++;
+        layout.offset_transponder.push_back(t);
+      }
+    }
+  }
+  if (site.range_scale) {
+    layout.scale = layout.size++;
+  }
+  return layout;
+}
+
+struct Linearized {
+  Eigen::MatrixXd reduced;  // Schur complement over the positions
+  Eigen::VectorXd rhs;      // -(g_x - E C^-1 g_B)
+  std::vector<Mat2> position_inverse;
+  std::vector<Vec2> position_gradient;
+  // Per cycle: the reduced indices it touches and their coupling E (rows) with its position.
+  std::vector<std::vector<int>> touched;
+  std::vector<Eigen::MatrixXd> coupling;
+  double cost = 0.0;
+};
+
+bool used(const Problem& problem, const State& state, const std::vector<char>& allowed, int o,
+          int k) {
+  return allowed[o] != 0 && state.position_active[k] != 0 &&
+         state.transponder_active[problem.obs[o].transponder] != 0;
+}
+
+double total_cost(const Problem& raw, const State& state, const RangeCalibration& calibration,
+                  const std::vector<char>& allowed, const RobustLoss& loss) {
+  double cost = 0.0;
+  for (int k = 0; k < raw.num_cycles(); ++k) {
+    for (int o = raw.cycle_begin[k]; o < raw.cycle_begin[k + 1]; ++o) {
+      if (!used(raw, state, allowed, o, k)) {
+        continue;
+      }
+      const Observation& obs = raw.obs[o];
+      const double e = calibration.scale * predicted_range(raw, state, obs, k) +
+                       calibration.offset_m[obs.transponder] - obs.range_m;
+      cost += 0.5 * loss.rho(e * e);
+    }
+  }
+  return cost;
+}
+
+// Linearises at (state, calibration) and eliminates the positions; `lambda`
+// damps every diagonal entry by lambda * max(entry, 1e-6).
+bool linearize(const Problem& raw, const Layout& layout, const State& state,
+               const RangeCalibration& calibration, const std::vector<char>& allowed,
+               const RobustLoss& loss, double lambda, Linearized* out) {
+  const int n = layout.size;
+  out->reduced = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd gradient = Eigen::VectorXd::Zero(n);
+  out->position_inverse.assign(raw.num_cycles(), Mat2::Zero());
+  out->position_gradient.assign(raw.num_cycles(), Vec2::Zero());
+  out->touched.assign(raw.num_cycles(), {});
+  out->coupling.assign(raw.num_cycles(), Eigen::MatrixXd());
+  out->cost = 0.0;
+  std::vector<int> slot(n, -1);
+  std::vector<Eigen::MatrixXd> schur_terms;
+  for (int k = 0; k < raw.num_cycles(); ++k) {
+    if (state.position_active[k] == 0) {
+      continue;
+    }
+    std::vector<int>& touched = out->touched[k];
+    Mat2 c = Mat2::Zero();
+    Vec2 gb = Vec2::Zero();
+    // Entries of E: (reduced index, d2/dx dB).
+    std::vector<std::pair<int, Vec2>> entries;
+    for (int o = raw.cycle_begin[k]; o < raw.cycle_begin[k + 1]; ++o) {
+      if (!used(raw, state, allowed, o, k)) {
+        continue;
+      }
+      const Observation& obs = raw.obs[o];
+      const int t = obs.transponder;
+      const double rho = predicted_range(raw, state, obs, k);
+      const Vec2 u = (state.transponder[t] - state.position[k]) / std::max(rho, 1e-9);
+      const double e = calibration.scale * rho + calibration.offset_m[t] - obs.range_m;
+      const double w = loss.weight(e * e);
+      out->cost += 0.5 * loss.rho(e * e);
+      const Vec2 jb = -calibration.scale * u;
+      c += w * jb * jb.transpose();
+      gb += w * jb * e;
+      // The reduced unknowns of this range and their derivatives.
+      int index[4];
+      double jacobian[4];
+      int count = 0;
+      for (int axis = 0; axis < 2; ++axis) {
+        if (layout.coordinate[2 * t + axis] >= 0) {
+          index[count] = layout.coordinate[2 * t + axis];
+          jacobian[count++] = calibration.scale * u(axis);
+        }
+      }
+      if (layout.offset[t] >= 0) {
+        index[count] = layout.offset[t];
+        jacobian[count++] = 1.0;
+      }
+      if (layout.scale >= 0) {
+        index[count] = layout.scale;
+        jacobian[count++] = rho;
+      }
+      for (int a = 0; a < count; ++a) {
+        gradient(index[a]) += w * jacobian[a] * e;
+        for (int b = 0; b < count; ++b) {
+          out->reduced(index[a], index[b]) += w * jacobian[a] * jacobian[b];
+        }
+        entries.push_back({index[a], w * jacobian[a] * jb});
+      }
+    }
+    for (int axis = 0; axis < 2; ++axis) {
+      c(axis, axis) += lambda * std::max(c(axis, axis), 1e-6);
+    }
+    const double determinant = c.determinant();
+    if (!(determinant > 1e-18)) {
+      return false;
+    }
+    const Mat2 inverse = c.inverse();
+    out->position_inverse[k] = inverse;
+    out->position_gradient[k] = gb;
+    for (const auto& [index, value] : entries) {
+      if (slot[index] < 0) {
+        slot[index] = static_cast<int>(touched.size());
+        touched.push_back(index);
+      }
+    }
+    Eigen::MatrixXd e_k = Eigen::MatrixXd::Zero(static_cast<int>(touched.size()), 2);
+    for (const auto& [index, value] : entries) {
+      e_k.row(slot[index]) += value.transpose();
+    }
+    const Eigen::MatrixXd e_cinv = e_k * inverse;
+    const Eigen::MatrixXd update = e_cinv * e_k.transpose();
+    const Eigen::VectorXd rhs_update = e_cinv * gb;
+    for (std::size_t a = 0; a < touched.size(); ++a) {
+      gradient(touched[a]) -= rhs_update(static_cast<int>(a));
+      for (std::size_t b = 0; b < touched.size(); ++b) {
+        out->reduced(touched[a], touched[b]) -= update(static_cast<int>(a), static_cast<int>(b));
+      }
+    }
+    out->coupling[k] = std::move(e_k);
+    for (int index : touched) {
+      slot[index] = -1;
+    }
+  }
+  // The damping of the reduced unknowns is added after the elimination, on
+  // the diagonal of the undamped information (Marquardt's scaling).
+  out->rhs = -gradient;
+  return true;
+}
+
+void apply_step(const Problem& raw, const Layout& layout, const Linearized& system,
+                const Eigen::VectorXd& dx, State* state, RangeCalibration* calibration) {
+  for (int t = 0; t < raw.num_transponders(); ++t) {
+    for (int axis = 0; axis < 2; ++axis) {
+      if (layout.coordinate[2 * t + axis] >= 0) {
+        state->transponder[t](axis) += dx(layout.coordinate[2 * t + axis]);
+      }
+    }
+  }
+  for (std::size_t j = 0; j < layout.offset_transponder.size(); ++j) {
+    const int t = layout.offset_transponder[j];
+    if (t < 0) {
+      const int index = layout.offset[0];
+      for (double& offset : calibration->offset_m) {
+        offset += dx(index);
+      }
+    } else {
+      calibration->offset_m[t] += dx(layout.offset[t]);
+    }
+  }
+  if (layout.scale >= 0) {
+    calibration->scale += dx(layout.scale);
+  }
+  for (int k = 0; k < raw.num_cycles(); ++k) {
+    if (state->position_active[k] == 0) {
+      continue;
+    }
+    const std::vector<int>& touched = system.touched[k];
+    Eigen::VectorXd local(static_cast<int>(touched.size()));
+    for (std::size_t a = 0; a < touched.size(); ++a) {
+      local(static_cast<int>(a)) = dx(touched[a]);
+    }
+    const Vec2 coupled =
+        touched.empty() ? Vec2::Zero() : Vec2(system.coupling[k].transpose() * local);
+    state->position[k] += system.position_inverse[k] * (-system.position_gradient[k] - coupled);
+  }
+}
+
+}  // namespace
+
+RangeCalibrationEstimate estimate_range_calibration(const Problem& raw, const Site& site,
+                                                    const std::vector<char>& allowed,
+                                                    const RobustLoss& loss, State* state,
+                                                    RangeCalibration* calibration) {
+  RangeCalibrationEstimate estimate;
+  std::vector<char> used_by(raw.num_transponders(), 0);
+  for (int k = 0; k < raw.num_cycles(); ++k) {
+    for (int o = raw.cycle_begin[k]; o < raw.cycle_begin[k + 1]; ++o) {
+      if (used(raw, *state, allowed, o, k)) {
+        used_by[raw.obs[o].transponder] = 1;
+      }
+    }
+  }
+  const Layout layout = make_layout(raw, site, *state, used_by);
+  const int n = layout.size;
+
+  double lambda = 1e-6;
+  Linearized system;
+  if (!linearize(raw, layout, *state, *calibration, allowed, loss, 0.0, &system)) {
+    estimate.message = "a position of the drive has no information";
+    return estimate;
+  }
+  double cost = system.cost;
+  constexpr int kMaxIterations = 50;
+  for (int iteration = 0; iteration < kMaxIterations; ++iteration) {
+    estimate.iterations = iteration + 1;
+    if (!linearize(raw, layout, *state, *calibration, allowed, loss, lambda, &system)) {
+      lambda *= 10.0;
+      continue;
+    }
+    Eigen::MatrixXd damped = system.reduced;
+    for (int i = 0; i < n; ++i) {
+      damped(i, i) += lambda * std::max(damped(i, i), 1e-6);
+    }
+    const Eigen::LDLT<Eigen::MatrixXd> ldlt(damped);
+    const Eigen::VectorXd dx = ldlt.solve(system.rhs);
+    if (ldlt.info() != Eigen::Success || !dx.allFinite()) {
+      lambda *= 10.0;
+      continue;
+    }
+    State trial = *state;
+    RangeCalibration trial_calibration = *calibration;
+    apply_step(raw, layout, system, dx, &trial, &trial_calibration);
+    const double trial_cost = total_cost(raw, trial, trial_calibration, allowed, loss);
+    if (std::isfinite(trial_cost) && trial_cost <= cost) {
+      const double decrease = cost - trial_cost;
+      *state = std::move(trial);
+      *calibration = std::move(trial_calibration);
+      cost = trial_cost;
+      lambda = std::max(lambda * 0.3, 1e-9);
+      if (decrease <= 1e-12 * std::max(cost, 1e-30)) {
+        break;
+      }
+    } else {
+      lambda *= 10.0;
+      if (lambda > 1e8) {
+        break;
+      }
+    }
+  }
+
+  // Covariance from the undamped information of the plain least-squares
+  // residuals (as fill_results does for the transponders).
+  if (!linearize(raw, layout, *state, *calibration, allowed, RobustLoss{Loss::kNone, 1.0}, 0.0,
+                 &system)) {
+    estimate.message = "a position of the drive has no information";
+    return estimate;
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(system.reduced);
+  const double largest = eigen.eigenvalues().maxCoeff();
+  const double smallest = eigen.eigenvalues().minCoeff();
+  const auto field_of = [&](int index) {
+    return index == layout.scale ? std::string("calibration.range_scale")
+                                 : std::string("calibration.range_offset");
+  };
+  if (!(smallest > 1e-12 * largest)) {
+    // Name the calibration unknown the weakest direction leans on most.
+    const Eigen::VectorXd weakest = eigen.eigenvectors().col(0);
+    int worst = -1;
+    double share = 0.0;
+    for (int i = 0; i < n; ++i) {
+      const bool is_calibration =
+          i == layout.scale ||
+          std::find(layout.offset.begin(), layout.offset.end(), i) != layout.offset.end();
+      if (is_calibration && std::abs(weakest(i)) > share) {
+        share = std::abs(weakest(i));
+        worst = i;
+      }
+    }
+    estimate.field = worst >= 0 ? field_of(worst) : "calibration";
+    estimate.message =
+        "the drive cannot observe the range " +
+        std::string(worst == layout.scale ? "scale" : "offset") +
+        " together with the transponder coordinates (information matrix singular, condition " +
+        std::to_string(largest / std::max(smallest, 1e-300)) +
+        "): drive a richer track or remove it from [calibration]";
+    return estimate;
+  }
+  const Eigen::MatrixXd covariance = eigen.eigenvectors() *
+                                     eigen.eigenvalues().cwiseInverse().asDiagonal() *
+                                     eigen.eigenvectors().transpose();
+  const double sigma = site.range_sigma_m;
+  // A calibration unknown this uncertain is not observed, whatever the matrix's condition.
+  constexpr double kMaxOffsetSigma = 0.5;  // metres
+  constexpr double kMaxScaleSigma = 0.01;  // 1 %
+  auto add = [&](const std::string& name, const std::string& scope, int index, double value,
+                 const char* unit, double limit) {
+    const double s = sigma * std::sqrt(std::max(covariance(index, index), 0.0));
+    if (!(s <= limit) && estimate.message.empty()) {
+      char detail[240];
+      std::snprintf(detail, sizeof detail,
+                    "the drive cannot observe the %s of %s: its 1-sigma uncertainty would be "
+                    "%.3g%s%s (limit %.3g%s%s); drive a richer track or remove it from "
+                    "[calibration]",
+                    name.c_str(), scope.c_str(), s, *unit != '\0' ? " " : "", unit, limit,
+                    *unit != '\0' ? " " : "", unit);
+      estimate.message = detail;
+      estimate.field = field_of(index);
+    }
+    estimate.results.push_back({name, scope, value, s, unit});
+  };
+  for (std::size_t j = 0; j < layout.offset_transponder.size(); ++j) {
+    const int t = layout.offset_transponder[j];
+    if (t < 0) {
+      add("range offset", "all transponders", layout.offset[0], calibration->offset_m[0], "m",
+          kMaxOffsetSigma);
+    } else {
+      add("range offset", "transponder " + std::to_string(raw.transponder_ids[t]), layout.offset[t],
+          calibration->offset_m[t], "m", kMaxOffsetSigma);
+    }
+  }
+  if (layout.scale >= 0) {
+    add("range scale", "all transponders", layout.scale, calibration->scale, "", kMaxScaleSigma);
+  }
+  if (!estimate.message.empty()) {
+    estimate.results.clear();
+    return estimate;
+  }
+  estimate.transponder_covariance.assign(raw.num_transponders(), Mat2::Zero());
+  for (int t = 0; t < raw.num_transponders(); ++t) {
+    for (int a = 0; a < 2; ++a) {
+      for (int b = 0; b < 2; ++b) {
+        const int i = layout.coordinate[2 * t + a];
+        const int j = layout.coordinate[2 * t + b];
+        if (i >= 0 && j >= 0) {
+          estimate.transponder_covariance[t](a, b) = covariance(i, j);
+        }
+      }
+    }
+  }
+  estimate.ok = true;
+  return estimate;
+}
+
+}  // namespace lprcal::internal

@@ -1,0 +1,217 @@
+#include "range_series.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <map>
+
+namespace lprcal::internal {
+
+namespace {
+
+struct Point {
+  double time = 0.0;
+  double range = 0.0;
+  int drive_index = 0;
+};
+
+// A local polynomial around one point, fitted to its neighbours alone (not
+// the point itself), so a reflected range cannot pull its own curve up.
+struct LocalFit {
+  bool ok = false;
+  double value = 0.0;  // at the point's time
+  double slope = 0.0;
+  double curvature = 0.0;  // second-order coefficient
+  int support = 0;         // neighbours with weight
+  double delta(double dt) const { return slope * dt + curvature * dt * dt; }
+};
+
+// Up to kSide neighbours each side within kMaxWindow seconds: the range of a
+// moving antenna is smooth over a second or two, a local quadratic follows it
+// (curvature near the closest approach included).
+constexpr int kSide = 5;
+constexpr double kMaxWindow = 3.0;
+
+// side 0: both sides; -1 (+1): the neighbours before (after) the point only,
+// a straight line continued to it.
+LocalFit fit_around(const std::vector<Point>& points, const std::vector<double>& weight,
+                    std::size_t i, int side = 0) {
+  LocalFit fit;
+  const double t0 = points[i].time;
+  std::size_t lo = i;
+  std::size_t hi = i;
+  int left = 0;
+  int right = 0;
+  while (side <= 0 && lo > 0 && left < kSide && t0 - points[lo - 1].time <= kMaxWindow) {
+    --lo;
+    left += weight[lo] > 0.0 ? 1 : 0;
+  }
+  while (side >= 0 && hi + 1 < points.size() && right < kSide &&
+         points[hi + 1].time - t0 <= kMaxWindow) {
+    ++hi;
+    right += weight[hi] > 0.0 ? 1 : 0;
+  }
+  double span = 0.0;
+  for (std::size_t j = lo; j <= hi; ++j) {
+    span = std::max(span, std::abs(points[j].time - t0));
+  }
+  if (left + right < 3 || span <= 0.0) {
+    return fit;
+  }
+  // Quadratic with neighbours on both sides; linear where the series starts or ends.
+  const int degree = (left >= 2 && right >= 2 && left + right >= 5) ? 2 : 1;
+  const double h = 1.1 * span;
+  Eigen::Matrix3d normal = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
+  for (std::size_t j = lo; j <= hi; ++j) {
+    if (j == i || weight[j] <= 0.0) {
+      continue;
+    }
+    const double u = (points[j].time - t0) / h;
+    const double tricube = std::pow(1.0 - std::pow(std::abs(u), 3.0), 3.0);
+    const double w = tricube * weight[j];
+    const Eigen::Vector3d basis(1.0, u, degree == 2 ? u * u : 0.0);
+    normal += w * basis * basis.transpose();
+    rhs += w * basis * points[j].range;
+    ++fit.support;
+  }
+  if (degree == 1) {
+    normal(2, 2) = 1.0;
+  }
+  const Eigen::LDLT<Eigen::Matrix3d> ldlt(normal);
+  if (ldlt.info() != Eigen::Success || ldlt.rcond() < 1e-10) {
+    return fit;
+  }
+  const Eigen::Vector3d c = ldlt.solve(rhs);
+  if (!c.allFinite()) {
+    return fit;
+  }
+  fit.ok = true;
+  fit.value = c(0);
+  fit.slope = c(1) / h;
+  fit.curvature = c(2) / (h * h);
+  return fit;
+}
+
+// The drive file's 0.1 ms: a drive solved as recorded and the same drive
+// read back from its CSV are filtered alike.
+double at_file_resolution(double time_s) {
+  return std::round(time_s * 1e4) / 1e4;
+}
+
+double median(std::vector<double> values) {
+  if (values.empty()) {
+    return 0.0;
+  }
+  const auto middle = values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2);
+  std::nth_element(values.begin(), middle, values.end());
+  return *middle;
+}
+
+}  // namespace
+
+RangeSeries filter_range_series(const Drive& drive, const RangeSeriesOptions& options) {
+  const std::size_t n = drive.ranges.size();
+  RangeSeries result;
+  result.aligned_range_m.resize(n);
+  result.multipath.assign(n, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    result.aligned_range_m[i] = drive.ranges[i].range_m;
+  }
+
+  // The cycle's instant, as build_problem takes it: its first time in drive order.
+  std::map<std::int64_t, double> cycle_time;
+  for (const RangeMeasurement& r : drive.ranges) {
+    auto [it, inserted] = cycle_time.emplace(r.cycle, r.time_s);
+    if (!inserted && std::isnan(it->second)) {
+      it->second = r.time_s;
+    }
+  }
+
+  std::map<int, std::vector<Point>> series;
+  for (std::size_t i = 0; i < n; ++i) {
+    const RangeMeasurement& r = drive.ranges[i];
+    if (r.error_code != 0) {
+      continue;
+    }
+    const double time = drive.has_time && std::isfinite(r.time_s) ? at_file_resolution(r.time_s)
+                                                                  : static_cast<double>(r.cycle);
+    series[r.transponder].push_back({time, r.range_m, static_cast<int>(i)});
+    if (drive.has_time && std::isfinite(r.time_s) &&
+        std::abs(r.time_s - cycle_time[r.cycle]) > 1e-6) {
+      result.polled_within_cycle = true;
+    }
+  }
+
+  const double sigma = options.range_sigma_m;
+  for (auto& [id, points] : series) {
+    std::stable_sort(points.begin(), points.end(),
+                     [](const Point& a, const Point& b) { return a.time < b.time; });
+    const std::size_t m = points.size();
+    std::vector<double> weight(m, 1.0);
+    std::vector<LocalFit> fits(m);
+    std::vector<double> residual(m, 0.0);
+    double scale = sigma;
+    // Iterative reweighting, one-sided: ranges above the curve lose weight (a
+    // reflection), ranges below keep it unless absurdly far (a gross error),
+    // so the curve settles on the direct path even inside a long burst.
+    constexpr int kIterations = 4;
+    for (int iteration = 0; iteration < kIterations; ++iteration) {
+      std::vector<double> magnitudes;
+      for (std::size_t i = 0; i < m; ++i) {
+        fits[i] = fit_around(points, weight, i);
+        if (fits[i].ok) {
+          residual[i] = points[i].range - fits[i].value;
+          magnitudes.push_back(std::abs(residual[i]));
+        }
+      }
+      scale = std::max(sigma, 1.4826 * median(magnitudes));
+      for (std::size_t i = 0; i < m; ++i) {
+        if (!fits[i].ok) {
+          continue;
+        }
+        const double e = residual[i] / scale;
+        if (e > 0.0) {
+          weight[i] = e > 3.0 ? 0.0 : 1.0 / (1.0 + (e / 1.5) * (e / 1.5));
+        } else {
+          weight[i] = e < -10.0 ? 0.0 : 1.0;
+        }
+      }
+    }
+    const double limit = std::max(options.multipath_sigmas * scale, options.multipath_min_m);
+    for (std::size_t i = 0; i < m; ++i) {
+      const Point& p = points[i];
+      const LocalFit& fit = fits[i];
+      // Where the drive turns back (a crane's trolley at the wall) the range
+      // has a kink that no local quadratic follows; a range is flagged only if
+      // it is also above the lines continued from either side.
+      bool above = fit.ok && fit.support >= 4 && residual[i] > limit;
+      for (int side : {-1, 1}) {
+        if (!above) {
+          break;
+        }
+        const LocalFit one_side = fit_around(points, weight, i, side);
+        above = !one_side.ok || p.range - one_side.value > limit;
+      }
+      if (above) {
+        result.multipath[static_cast<std::size_t>(p.drive_index)] = 1;
+        ++result.multipath_count;
+      }
+      if (!result.polled_within_cycle || !fit.ok) {
+        continue;
+      }
+      const double dt =
+          at_file_resolution(
+              cycle_time[drive.ranges[static_cast<std::size_t>(p.drive_index)].cycle]) -
+          p.time;
+      if (std::abs(dt) > 1e-6) {
+        result.aligned_range_m[static_cast<std::size_t>(p.drive_index)] = p.range + fit.delta(dt);
+        ++result.aligned_count;
+      }
+    }
+  }
+  return result;
+}
+
+}  // namespace lprcal::internal
