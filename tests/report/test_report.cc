@@ -352,13 +352,16 @@ TEST(Report, ALongDriveIsThinnedForDrawingOnly) {
   ReportOptions options;
   const std::string html = render_report_html(input, options);
   // Every range plot draws at most max_plot_points points and curve vertices.
-  const std::regex plot("<svg class=\"range-plot\"[\\s\\S]*?</svg>");
+  // Found with find(), not std::regex: libstdc++'s regex recurses once per
+  // character, and a plot's 100 kB overflowed the stack under ASan.
+  const std::string open = "<svg class=\"range-plot\"";
   std::size_t plots = 0;
-  for (auto it = std::sregex_iterator(html.begin(), html.end(), plot); it != std::sregex_iterator();
-       ++it) {
-    const std::string svg = it->str();
+  for (std::size_t at = html.find(open); at != std::string::npos; at = html.find(open, at + 1)) {
+    const std::size_t end = html.find("</svg>", at);
+    ASSERT_NE(end, std::string::npos);
+    const std::string svg = html.substr(at, end + 6 - at);
     const std::size_t dots = count_of(svg, "h0");
-    const std::size_t path = it->str().find("class=\"curve\"");
+    const std::size_t path = svg.find("class=\"curve\"");
     ASSERT_NE(path, std::string::npos);
     const std::size_t curve_begin = svg.rfind("<path d=\"", path);
     const std::string curve = svg.substr(curve_begin, path - curve_begin);
