@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # One entry point for set-up, build and the main jobs (see README.md):
 #   ./build.sh demo    install what is missing, build, run a commissioning on the virtual unit
-#   ./build.sh test    install what is missing, build, run every test (with CI=true or
-#                      LPRCAL_HARDENING=1 also the sanitizer, fuzzing and load stage)
+#   ./build.sh test    install what is missing, build, run every test (with CI=true also
+#                      time-bounded fuzzing; LPRCAL_HARDENING=1 adds sanitizers and load)
 #   ./build.sh bench   install what is missing, build, run the benchmarks (docs/performance.md)
 #   ./build.sh build   install what is missing and build only
 set -euo pipefail

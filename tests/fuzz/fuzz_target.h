@@ -22,6 +22,7 @@
 // Every target, for the regression test's table.
 #define LPRCAL_FUZZ_TARGETS(X) \
   X(drive_csv)                 \
+  X(odometry_csv)              \
   X(site_toml)                 \
   X(daemon_config)             \
   X(can_frames)                \
