@@ -691,7 +691,7 @@ class Grower {
         std::count(state_.position_active.begin(), state_.position_active.end(), 1));
   }
 
-  static constexpr int kMaxBlocks = 80;  // of 150 before: the loop start was a third block fits
+  static constexpr int kMaxBlocks = 150;
   static constexpr double kMinBlockSpread = 3.0;  // metres, positions across their main line
 
   // Joins block solutions into one layout of transponders, starting from the
