@@ -138,7 +138,10 @@ TEST_F(ReportBrowser, LoopSimulationReport) {
 // is docs/report-plaza1.png (scripts/update-report-screenshots.sh).
 TEST_F(ReportBrowser, Plaza1ValidationReport) {
   REQUIRE_CHROMIUM(chromium_);
-  const std::string data = std::string(LPRCAL_SOURCE_DIR) + "/tests/data/plaza1";
+  // Relative, so the report's provenance (and the screenshot in docs/) does
+  // not show the path of whichever checkout ran the test.
+  const std::string data =
+      std::filesystem::relative(std::string(LPRCAL_SOURCE_DIR) + "/tests/data/plaza1").string();
   const std::string html = dir_.file("plaza1.html");
   const testing::CommandResult solve = testing::run_command(
       {kBin + "/lprcal", "solve", "--drive", data + "/drive.csv", "--site", data + "/site.toml",
