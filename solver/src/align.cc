@@ -26,11 +26,26 @@ struct Fit {
 };
 
 Fit fit(const Eigen::Matrix2Xd& from, const Eigen::Matrix2Xd& to, bool with_scale) {
+  // Umeyama's least-squares rotation (and scale) in closed form for 2-D:
+  // Eigen::umeyama does the same through an SVD, but GCC 12 reports a false
+  // -Wstringop-overread inside its fixed/dynamic block copies.
   Fit result;
-  const Eigen::Matrix3d t = Eigen::umeyama(from, to, with_scale);
-  result.linear = t.topLeftCorner<2, 2>();
-  result.shift = t.topRightCorner<2, 1>();
-  result.scale = std::sqrt(std::abs(result.linear.determinant()));
+  const double n = static_cast<double>(from.cols());
+  const Eigen::Vector2d from_mean = from.rowwise().mean();
+  const Eigen::Vector2d to_mean = to.rowwise().mean();
+  const Eigen::Matrix2Xd from_centred = from.colwise() - from_mean;
+  const Eigen::Matrix2Xd to_centred = to.colwise() - to_mean;
+  const Eigen::Matrix2d cov = to_centred * from_centred.transpose() / n;
+  const double cos_part = cov(0, 0) + cov(1, 1);
+  const double sin_part = cov(1, 0) - cov(0, 1);
+  const double angle = std::atan2(sin_part, cos_part);
+  Eigen::Matrix2d rotation;
+  rotation << std::cos(angle), -std::sin(angle), std::sin(angle), std::cos(angle);
+  const double from_variance = from_centred.squaredNorm() / n;
+  result.scale =
+      with_scale && from_variance > 0.0 ? std::hypot(cos_part, sin_part) / from_variance : 1.0;
+  result.linear = result.scale * rotation;
+  result.shift = to_mean - result.linear * from_mean;
   const Eigen::Matrix2Xd moved = (result.linear * from).colwise() + result.shift;
   result.rms = std::sqrt((moved - to).squaredNorm() / static_cast<double>(from.cols()));
   return result;
