@@ -1117,20 +1117,7 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
       row.status = TransponderStatus::kUnobservable;
       row.x_m = row.y_m = kNotGiven;
     }
-    switch (row.status) {
-      case TransponderStatus::kKnown:
-        ++summary.transponders_known;
-        break;
-      case TransponderStatus::kOk:
-        ++summary.transponders_ok;
-        break;
-      case TransponderStatus::kPoor:
-        ++summary.transponders_poor;
-        break;
-      case TransponderStatus::kUnobservable:
-        ++summary.transponders_unobservable;
-        break;
-    }
+    count_status(row.status, &summary);
     summary.ranges_rejected += row.ranges_rejected;
     survey.transponders.push_back(row);
   }

@@ -100,6 +100,23 @@ double error_radius(const Mat2& covariance, double probability) {
   return 0.5 * (lo + hi);
 }
 
+void count_status(TransponderStatus status, Summary* summary) {
+  switch (status) {
+    case TransponderStatus::kKnown:
+      ++summary->transponders_known;
+      break;
+    case TransponderStatus::kOk:
+      ++summary->transponders_ok;
+      break;
+    case TransponderStatus::kPoor:
+      ++summary->transponders_poor;
+      break;
+    case TransponderStatus::kUnobservable:
+      ++summary->transponders_unobservable;
+      break;
+  }
+}
+
 void fill_results(const Problem& problem, const Site& site, const State& state,
                   const std::vector<char>& allowed, const SolveOptions& options, Survey* survey,
                   const std::vector<Mat2>* joint_covariance) {
@@ -204,20 +221,7 @@ void fill_results(const Problem& problem, const Site& site, const State& state,
     } else {
       row.status = TransponderStatus::kUnobservable;
     }
-    switch (row.status) {
-      case TransponderStatus::kKnown:
-        ++summary.transponders_known;
-        break;
-      case TransponderStatus::kOk:
-        ++summary.transponders_ok;
-        break;
-      case TransponderStatus::kPoor:
-        ++summary.transponders_poor;
-        break;
-      case TransponderStatus::kUnobservable:
-        ++summary.transponders_unobservable;
-        break;
-    }
+    count_status(row.status, &summary);
     survey->transponders.push_back(row);
   }
 

@@ -20,6 +20,9 @@ double error_radius(const Mat2& covariance, double probability);
 // a piece ending wherever the position jumps further than the vehicle moves.
 void drop_short_track_pieces(std::vector<PositionResult>* trajectory);
 
+// Adds one transponder of this status to the summary's counts.
+void count_status(TransponderStatus status, Summary* summary);
+
 // `joint_covariance`, if given, replaces the transponder covariance of the
 // reduced system (in units of the range variance): the range calibration's
 // uncertainty marginalised in.
