@@ -241,6 +241,23 @@ class CsvRow {
   std::vector<std::string_view> fields_;
 };
 
+// Where each key of a file was first listed, so that a key listed twice is
+// refused with both lines named.
+class FirstListing {
+ public:
+  void require_new(std::int64_t key, const std::string& field, const std::string& what,
+                   const CsvRow& row) {
+    const auto [it, inserted] = lines_.try_emplace(key, row.line());
+    if (!inserted) {
+      row.fail(field, what + " " + std::to_string(key) + " appears twice (first on line " +
+                          std::to_string(it->second) + ")");
+    }
+  }
+
+ private:
+  std::unordered_map<std::int64_t, int> lines_;
+};
+
 struct CycleTransponder {
   std::int64_t cycle;
   int transponder;
@@ -403,7 +420,7 @@ std::vector<TruePosition> read_truth_csv(const std::string& path) {
   const std::optional<std::size_t> time_column = per_cycle ? header.index_of(kTime) : std::nullopt;
 
   std::vector<TruePosition> positions;
-  std::unordered_map<long long, int> first_line;
+  FirstListing first_listing;
   CsvRow row(path, header);
   while (lines.next(&line)) {
     row.assign(line);
@@ -414,11 +431,7 @@ std::vector<TruePosition> read_truth_csv(const std::string& path) {
     }
     position.x_m = row.finite(x_column, kX);
     position.y_m = row.finite(y_column, kY);
-    const auto [it, inserted] = first_line.try_emplace(position.key, row.line());
-    if (!inserted) {
-      row.fail(key_name, key_name + " " + std::to_string(position.key) +
-                             " appears twice (first on line " + std::to_string(it->second) + ")");
-    }
+    first_listing.require_new(position.key, key_name, key_name, row);
     positions.push_back(position);
   }
   if (positions.empty()) {
@@ -452,7 +465,7 @@ std::vector<TransponderResult> parse_table_csv(const std::string& text,
                                 {kRms, &TransponderResult::rms_residual_m}};
 
   std::vector<TransponderResult> rows;
-  std::unordered_map<int, int> first_line;
+  FirstListing first_listing;
   CsvRow row(source_name, header);
   while (lines.next(&line)) {
     row.assign(line);
@@ -491,12 +504,7 @@ std::vector<TransponderResult> parse_table_csv(const std::string& text,
         row.fail(kStatus, "expected known, ok, poor or unobservable, got " + quoted(name));
       }
     }
-    const auto [it, inserted] = first_line.try_emplace(t.id, row.line());
-    if (!inserted) {
-      row.fail(kTransponder, "transponder " + std::to_string(t.id) +
-                                 " appears twice (first on line " + std::to_string(it->second) +
-                                 ")");
-    }
+    first_listing.require_new(t.id, kTransponder, "transponder", row);
     rows.push_back(t);
   }
   if (rows.empty()) {
@@ -572,7 +580,7 @@ std::vector<AlignmentPoint> parse_alignment_csv(const std::string& text,
   const std::size_t x_column = header.require(source_name, kX);
   const std::size_t y_column = header.require(source_name, kY);
   std::vector<AlignmentPoint> points;
-  std::unordered_map<int, int> first_line;
+  FirstListing first_listing;
   CsvRow row(source_name, header);
   while (lines.next(&line)) {
     row.assign(line);
@@ -581,12 +589,7 @@ std::vector<AlignmentPoint> parse_alignment_csv(const std::string& text,
     point.id = static_cast<int>(row.integer(id_column, kTransponder, 0, kMaxId));
     point.x_m = row.finite(x_column, kX);
     point.y_m = row.finite(y_column, kY);
-    const auto [it, inserted] = first_line.try_emplace(point.id, row.line());
-    if (!inserted) {
-      row.fail(kTransponder, "transponder " + std::to_string(point.id) +
-                                 " appears twice (first on line " + std::to_string(it->second) +
-                                 ")");
-    }
+    first_listing.require_new(point.id, kTransponder, "transponder", row);
     points.push_back(point);
   }
   if (points.empty()) {
