@@ -415,17 +415,19 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
     double by = 0.0;
   };
   std::vector<Moved> moved;
+  // One copy of the problem, each known coordinate freed in it in turn.
+  Problem freed = problem;
   for (int t = 0; t < problem.num_transponders(); ++t) {
     for (int axis = 0; axis < 2; ++axis) {
       if (!problem.fixed[t][axis] || solved.transponder_active[t] == 0) {
         continue;
       }
-      Problem freed = problem;
       freed.fixed[t][axis] = false;
       State state = solved;
       std::string solver_name;
       const internal::LmResult lm = run_refinement(freed, options, Objective::kRange, Loss::kCauchy,
                                                    allowed, sigma, &state, &solver_name);
+      freed.fixed[t][axis] = true;
       if (lm.termination == TerminationType::kFailure || !state.transponder[t].allFinite()) {
         continue;
       }
