@@ -25,11 +25,6 @@ constexpr int kTickMs = 250;
 // Cycles kept in memory while the disk refuses them; beyond this the
 // recording stops (failed) rather than eat the machine's memory.
 constexpr std::size_t kMaxPendingCycles = 1000000;
-// Cycles per store transaction. A commit runs on the event loop, so a large
-// one (a second of a 2000 cycles/s replay: 60 000 ranges) would keep control
-// requests waiting for the whole transaction; in slices the loop answers
-// them between two slices (docs/reliability.md, load).
-constexpr std::size_t kMaxCyclesPerCommit = 100;
 
 class Cancelled : public std::runtime_error {
  public:
@@ -148,7 +143,10 @@ Daemon::Daemon(DaemonConfig config) : config_(std::move(config)) {
   if (!recovered.empty()) {
     log_line(LogPriority::kWarning, recovered);
   }
+  writer_ = std::make_unique<CycleWriter>(config_.database,
+                                          std::chrono::milliseconds(config_.commit_interval_ms));
   if (resume_recording) {
+    writer_->begin(state_.drive_id);
     last_recorded_cycle_ = store_->last_unit_cycle(state_.drive_id);
     resumed_ = true;
     log_line(LogPriority::kNotice, "resuming the recording of drive " +
@@ -186,14 +184,10 @@ Daemon::Daemon(DaemonConfig config) : config_(std::move(config)) {
     read_expirations(tick_fd_.get());
     on_tick();
   });
-  commit_more_fd_ = make_event_fd();
   loop_.add(commit_fd_.get(), EPOLLIN, [this](std::uint32_t) {
     read_expirations(commit_fd_.get());
     commit_pending();
-  });
-  loop_.add(commit_more_fd_.get(), EPOLLIN, [this](std::uint32_t) {
-    drain_event_fd(commit_more_fd_.get());
-    commit_pending();
+    report_writer_status();
   });
   loop_.add(job_fd_.get(), EPOLLIN, [this](std::uint32_t) {
     drain_event_fd(job_fd_.get());
@@ -292,8 +286,9 @@ void Daemon::on_bus() {
     last_recorded_cycle_ = cycle.cycle;
     pending_.push_back(std::move(cycle));
   }
-  if (pending_.size() > kMaxPendingCycles) {
+  if (cycles_not_committed() > kMaxPendingCycles) {
     pending_.clear();
+    writer_->discard();
     set_state("failed", "recording of drive " + std::to_string(state_.drive_id) +
                             " stopped: the store refused cycles for too long (" +
                             last_commit_error_ + ")");
@@ -305,36 +300,31 @@ void Daemon::commit_pending(bool all) {
     return;
   }
   const std::uint64_t missed = transport_->status().missed_cycles;
-  if (pending_.empty() && missed == missed_at_last_commit_ && downtime_missed_ == 0) {
-    return;
+  writer_->hand_over(std::move(pending_), missed - missed_at_last_commit_ + downtime_missed_);
+  pending_.clear();
+  missed_at_last_commit_ = missed;
+  downtime_missed_ = 0;
+  if (all) {
+    writer_->flush();
+    report_writer_status();
   }
-  try {
-    do {
-      const std::size_t n = std::min(pending_.size(), kMaxCyclesPerCommit);
-      const std::vector<CycleRecord> slice(pending_.begin(),
-                                           pending_.begin() + static_cast<std::ptrdiff_t>(n));
-      store_->append_cycles(state_.drive_id, slice,
-                            missed - missed_at_last_commit_ + downtime_missed_);
-      pending_.erase(pending_.begin(), pending_.begin() + static_cast<std::ptrdiff_t>(n));
-      missed_at_last_commit_ = missed;
-      downtime_missed_ = 0;
-    } while (all && !pending_.empty());
-    if (!last_commit_error_.empty()) {
-      log_line(LogPriority::kNotice, "store accepts cycles again");
-      last_commit_error_.clear();
-    }
-    // The rest in the next turn of the loop, after whatever else is waiting.
-    if (!pending_.empty()) {
-      notify_event_fd(commit_more_fd_.get());
-    }
-  } catch (const StoreError& e) {
-    // The cycles stay pending and are retried at the next commit: a full disk
-    // that is cleared loses nothing.
-    last_commit_error_ = e.what();
+}
+
+void Daemon::report_writer_status() {
+  const CycleWriter::Status writer = writer_->status();
+  if (!writer.store_error.empty()) {
+    last_commit_error_ = writer.store_error;
     log_limited(LogPriority::kError, "commit",
-                std::string("cannot commit ") + std::to_string(pending_.size()) +
-                    " recorded cycles, keeping them in memory: " + e.what());
+                std::string("cannot commit ") + std::to_string(writer.pending_cycles) +
+                    " recorded cycles, keeping them in memory: " + writer.store_error);
+  } else if (!last_commit_error_.empty()) {
+    log_line(LogPriority::kNotice, "store accepts cycles again");
+    last_commit_error_.clear();
   }
+}
+
+std::size_t Daemon::cycles_not_committed() const {
+  return pending_.size() + writer_->status().pending_cycles;
 }
 
 void Daemon::on_tick() {
@@ -534,8 +524,9 @@ nlohmann::json Daemon::cmd_status() const {
   reply["bus"] = transport_json(transport_->status());
   reply["bus"]["kind"] = config_.bus.kind;
   if (state_.state == "recording") {
-    nlohmann::json recording = {{"pending_cycles", pending_.size()},
-                                {"store_error", last_commit_error_}};
+    const CycleWriter::Status writer = writer_->status();
+    nlohmann::json recording = {{"pending_cycles", pending_.size() + writer.pending_cycles},
+                                {"store_error", writer.store_error}};
     if (const std::optional<DriveInfo> drive = store_->drive(state_.drive_id)) {
       recording["drive"] = drive_json(*drive);
     }
@@ -573,6 +564,7 @@ nlohmann::json Daemon::cmd_record_start(const nlohmann::json& request) {
   const std::string source = config_.bus.kind;
   state_.drive_id = store_->begin_drive(name, source);
   pending_.clear();
+  writer_->begin(state_.drive_id);
   last_recorded_cycle_.reset();
   missed_at_last_commit_ = transport_->status().missed_cycles;
   coverage_ = nlohmann::json();
@@ -590,10 +582,10 @@ nlohmann::json Daemon::cmd_record_stop() {
   // Whatever arrived up to now belongs to the drive.
   on_bus();
   commit_pending(true);
-  if (!pending_.empty()) {
-    return ControlServer::error_reply("cannot stop: " + std::to_string(pending_.size()) +
-                                      " cycles are not yet committed (" + last_commit_error_ +
-                                      "); free the storage and stop again");
+  if (const std::size_t left = cycles_not_committed(); left > 0) {
+    return ControlServer::error_reply(
+        "cannot stop: " + std::to_string(left) + " cycles are not yet committed (" +
+        writer_->status().store_error + "); free the storage and stop again");
   }
   if (job_running()) {
     stop_job();

@@ -16,6 +16,7 @@
 
 #include "config.h"
 #include "control_server.h"
+#include "cycle_writer.h"
 #include "event_loop.h"
 #include "lprcal/transport.h"
 #include "store.h"
@@ -70,10 +71,13 @@ class Daemon {
 
   void on_bus();
   void on_tick();
-  // Commits the pending cycles and the missed-cycle count, one slice per
-  // transaction: one slice and the rest scheduled on the loop, or (`all`:
-  // record stop, shutdown) every slice now.
+  // Hands the received cycles and the missed-cycle count to the writer thread;
+  // `all` (record stop, shutdown) waits until it has committed them.
   void commit_pending(bool all = false);
+  // Logs the writer's refusals and recoveries (it has no log of its own: the
+  // rate limiting lives on the loop).
+  void report_writer_status();
+  std::size_t cycles_not_committed() const;
   void set_state(const std::string& state, const std::string& detail);
   std::int64_t resolve_calibration(const nlohmann::json& request) const;
   bool job_running() const { return job_ != nullptr && !job_done_; }
@@ -84,21 +88,21 @@ class Daemon {
   DaemonConfig config_;
   EventLoop loop_;
   std::unique_ptr<Store> store_;
+  std::unique_ptr<CycleWriter> writer_;
   std::unique_ptr<Transport> transport_;
   std::unique_ptr<ControlServer> control_;
   Fd signal_fd_;
   Fd tick_fd_;
   Fd commit_fd_;
-  Fd commit_more_fd_;  // more pending cycles than one commit slice
   Fd job_fd_;
   DaemonState state_;
   std::string state_before_job_;
-  std::vector<CycleRecord> pending_;
+  std::vector<CycleRecord> pending_;  // received, not yet handed to writer_
   std::uint64_t missed_at_last_commit_ = 0;
   std::optional<std::uint32_t> last_recorded_cycle_;
   bool resumed_ = false;               // recording resumed after a restart
   std::uint64_t downtime_missed_ = 0;  // cycles the unit sent while the daemon was down
-  std::string last_commit_error_;
+  std::string last_commit_error_;      // the writer's refusal as last logged
   std::unique_ptr<Job> job_;
   bool job_done_ = false;
   nlohmann::json coverage_;

@@ -27,6 +27,7 @@
 #include <thread>
 #include <vector>
 
+#include "cycle_writer.h"
 #include "lprcal/drive_cycles.h"
 #include "lprcal/frames.h"
 #include "lprcal/simulate.h"
@@ -977,6 +978,123 @@ TEST_F(StoreTest, AppendIsFastEnoughForTheRecorder) {
   std::cout << "[          ] load_cycles of " << loaded.size() << " cycles: " << load_s * 1e3
             << " ms\n";
   EXPECT_EQ(loaded.size(), static_cast<std::size_t>(batch_count) * 100U);
+}
+
+// --- the recorder's writer thread (cycle_writer.h)
+
+TEST_F(StoreTest, CycleWriterCommitsEverythingHandedOverInOrderInBoundedTransactions) {
+  std::int64_t id = 0;
+  {
+    Store store(db_path());
+    id = store.begin_drive("written", "test");
+  }
+  std::vector<CycleRecord> expected;
+  {
+    CycleWriter writer(db_path(), std::chrono::milliseconds(50));
+    writer.begin(id);
+    // 25 hand-overs of 100 cycles, the way the loop hands them over, and 7
+    // missed cycles counted along the way.
+    for (std::int64_t batch = 0; batch < 25; ++batch) {
+      std::vector<CycleRecord> cycles = TestBatch(batch, 100, 6);
+      expected.insert(expected.end(), cycles.begin(), cycles.end());
+      writer.hand_over(std::move(cycles), batch == 3 ? 7 : 0);
+    }
+    EXPECT_EQ(writer.flush(), 0U);
+    const CycleWriter::Status status = writer.status();
+    EXPECT_EQ(status.pending_cycles, 0U);
+    EXPECT_EQ(status.committed_cycles, 2500U);
+    EXPECT_TRUE(status.store_error.empty()) << status.store_error;
+    // However the hand-overs and the writer interleaved, no transaction is larger than the bound.
+    EXPECT_GE(status.transactions, (2500 + CycleWriter::kMaxCyclesPerTransaction - 1) /
+                                       CycleWriter::kMaxCyclesPerTransaction);
+  }
+  Store store(db_path());
+  ExpectSameCycles(store.load_cycles(id), expected);
+  EXPECT_EQ(store.drive(id)->missed_cycles, 7);
+}
+
+TEST_F(StoreTest, CycleWriterKeepsWhatTheFullDiskRefusesAndCommitsItWhenSpaceReturns) {
+  const std::string reason = MountTmpfs(512);
+  if (!reason.empty()) {
+    GTEST_SKIP() << "cannot mount a small tmpfs to fill (" << reason << ")";
+  }
+  std::int64_t id = 0;
+  {
+    Store store(db_path());
+    id = store.begin_drive("filling", "test");
+  }
+  const fs::path filler = dir_ / "filler";
+  std::vector<CycleRecord> expected;
+  {
+    CycleWriter writer(db_path(), std::chrono::milliseconds(20));
+    writer.begin(id);
+    {
+      // Fill the tmpfs to the last byte.
+      std::ofstream out(filler, std::ios::binary);
+      const std::string block(4096, 'x');
+      while (out.write(block.data(), static_cast<std::streamsize>(block.size()))) {
+      }
+    }
+    std::size_t left = 0;
+    for (std::int64_t batch = 0; batch < 200 && left == 0; ++batch) {
+      std::vector<CycleRecord> cycles = TestBatch(batch, 20, 30);
+      expected.insert(expected.end(), cycles.begin(), cycles.end());
+      writer.hand_over(std::move(cycles), 0);
+      left = writer.flush();
+    }
+    ASSERT_GT(left, 0U) << "the disk never filled";
+    CycleWriter::Status status = writer.status();
+    EXPECT_NE(status.store_error.find("(No space left on device)"), std::string::npos)
+        << status.store_error;
+    EXPECT_EQ(status.pending_cycles, left);
+    // Still refused on the next attempt, still kept.
+    std::vector<CycleRecord> more = TestBatch(500, 20, 30);
+    expected.insert(expected.end(), more.begin(), more.end());
+    writer.hand_over(std::move(more), 2);
+    EXPECT_EQ(writer.flush(), left + 20);
+    fs::remove(filler);
+    // The writer retries on its own, without another hand-over.
+    for (int i = 0; i < 500 && writer.status().pending_cycles > 0; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    status = writer.status();
+    EXPECT_EQ(status.pending_cycles, 0U);
+    EXPECT_TRUE(status.store_error.empty()) << status.store_error;
+  }
+  Store store(db_path());
+  EXPECT_TRUE(store.integrity_ok());
+  ExpectSameCycles(store.load_cycles(id), expected);
+  EXPECT_EQ(store.drive(id)->missed_cycles, 2);
+}
+
+TEST_F(StoreTest, CycleWriterDiscardDropsThePendingCyclesAndANewDriveStartsClean) {
+  std::int64_t finished = 0;
+  std::int64_t next = 0;
+  {
+    Store store(db_path());
+    finished = store.begin_drive("finished", "test");
+    store.finish_drive(finished, "complete");
+    next = store.begin_drive("next", "test");
+  }
+  CycleWriter writer(db_path(), std::chrono::milliseconds(20));
+  writer.begin(finished);
+  writer.hand_over(TestBatch(0, 10, 3), 0);
+  // A finished drive takes no cycles: refused, named, kept.
+  EXPECT_EQ(writer.flush(), 10U);
+  EXPECT_NE(writer.status().store_error.find("drive " + std::to_string(finished)),
+            std::string::npos)
+      << writer.status().store_error;
+  EXPECT_THROW(writer.begin(next), std::logic_error);
+  writer.discard();
+  EXPECT_EQ(writer.status().pending_cycles, 0U);
+  writer.begin(next);
+  EXPECT_TRUE(writer.status().store_error.empty());
+  const std::vector<CycleRecord> cycles = TestBatch(1, 10, 3);
+  writer.hand_over(cycles, 0);
+  EXPECT_EQ(writer.flush(), 0U);
+  Store store(db_path());
+  ExpectSameCycles(store.load_cycles(next), cycles);
+  EXPECT_TRUE(store.load_cycles(finished).empty());
 }
 
 }  // namespace
