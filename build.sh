@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # One entry point for set-up, build and the main jobs (see README.md):
 #   ./build.sh demo    install what is missing, build, run a commissioning on the virtual unit
-#   ./build.sh test    install what is missing, build, run every test (with CI=true also
-#                      time-bounded fuzzing; LPRCAL_HARDENING=1 adds sanitizers and load)
+#   ./build.sh test    install what is missing, build, run every test (CI=true or
+#                      LPRCAL_HARDENING=1 add load, sanitizer and fuzz stages)
 #   ./build.sh bench   install what is missing, build, run the benchmarks (docs/performance.md)
 #   ./build.sh build   install what is missing and build only
 set -euo pipefail
@@ -27,7 +27,7 @@ case "$job" in
     ;;
   test)
     (cd build && ctest --output-on-failure -j"$(nproc)" -LE load)
-    # The hardening stage (docs/reliability.md): sanitizers, fuzzing, load.
+    # The hardening stage (docs/reliability.md): load, sanitizers, fuzzing.
     # CI runs it; a developer's `./build.sh test` stays quick without it.
     if [ "${CI:-}" = true ] || [ "${LPRCAL_HARDENING:-0}" = 1 ]; then
       exec scripts/hardening.sh

@@ -15,12 +15,18 @@
 #  - the load tests (label load): their figures mean something only unsanitized.
 #  - all but the first seed of the solver's seed sweeps: the other seeds run
 #    the same code with other numbers. LPRCAL_SANITIZE_ALL=1 runs every seed.
+# The report's 10^6-cycle limits test times Chromium drawing the page; it runs
+# after the others, alone, so that sanitized tests beside it do not slow the
+# browser it times.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 build=build-asan
 flags="-fsanitize=address,undefined -fsanitize=float-cast-overflow -fno-sanitize-recover=all"
 flags="$flags -fno-omit-frame-pointer"
+# Instrumented, gcc 12 reports libstdc++'s own std::regex automaton (used by
+# the report tests) as maybe-uninitialized; the normal build has no warning.
+flags="$flags -Wno-maybe-uninitialized"
 # -O2 keeps the solver's tests within their timeouts; -g1 gives line numbers
 # in reports at a fraction of -g's build time; no NDEBUG, so asserts stay on.
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
@@ -38,9 +44,13 @@ labels="load"
 if [ "${LPRCAL_SANITIZE_VM:-0}" != 1 ]; then
   labels="vm|load"
 fi
-exclude=(-LE "$labels")
+alone='ReportBrowser\.MillionCycleDriveStaysSmallAndFast'
+skipped="$alone"
 if [ "${LPRCAL_SANITIZE_ALL:-0}" != 1 ]; then
-  exclude+=(-E '(_seed[2-9]|RightOrRefusedNeverWrongAndOk/([7-9]|[1-9][0-9]))( |$)')
+  skipped="$skipped|(_seed[2-9]|RightOrRefusedNeverWrongAndOk/([7-9]|[1-9][0-9]))( |\$)"
 fi
 cd "$build"
-ctest --output-on-failure -j"$(nproc)" "${exclude[@]}" "$@"
+ctest --output-on-failure -j"$(nproc)" -LE "$labels" -E "$skipped" "$@"
+if [ $# -eq 0 ]; then
+  ctest --output-on-failure -LE "$labels" -R "$alone"
+fi
