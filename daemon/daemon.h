@@ -3,7 +3,7 @@
 // writing -> written (+ failed), persisted in the store so a restart resumes
 // where the daemon was. Everything runs on one EventLoop; the solver and the
 // blocking table transfer run on one worker thread that reports back through
-// an eventfd.
+// an eventfd, and recorded cycles are committed by the CycleWriter's thread.
 
 #include <atomic>
 #include <memory>
