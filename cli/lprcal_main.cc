@@ -321,7 +321,11 @@ int run_demo(const SimulateArguments& args) {
     double error = std::nan("");
     if (std::isfinite(row.x_m) && truth.count(row.id) != 0) {
       error = std::hypot(row.x_m - truth[row.id]->x_m, row.y_m - truth[row.id]->y_m);
-      if (row.status != lprcal::TransponderStatus::kKnown) {
+      // Ambiguous: either candidate may be the truth, and neither is a survey.
+      if (row.status == lprcal::TransponderStatus::kAmbiguous) {
+        error = std::min(
+            error, std::hypot(row.x_alt_m - truth[row.id]->x_m, row.y_alt_m - truth[row.id]->y_m));
+      } else if (row.status != lprcal::TransponderStatus::kKnown) {
         max_error = std::max(max_error, error);
         sum_squares += error * error;
         ++compared;
@@ -334,7 +338,7 @@ int run_demo(const SimulateArguments& args) {
   if (compared > 0) {
     std::printf(
         "error against the simulated truth: rms %.4f m, max %.4f m over %d transponders "
-        "(tolerance %.3f m)\n",
+        "(tolerance %.3f m; ambiguous ones not counted, their error is the nearer candidate's)\n",
         std::sqrt(sum_squares / compared), max_error, compared, simulation.site.tolerance_m);
   }
   return survey.summary.usable() ? kExitOk : kExitNoConvergence;

@@ -24,9 +24,9 @@ using Json = nlohmann::ordered_json;
 constexpr int kFormatVersion = 2;
 constexpr int kOldestFormatVersion = 1;
 
-constexpr TransponderStatus kStatuses[] = {TransponderStatus::kKnown, TransponderStatus::kOk,
-                                           TransponderStatus::kPoor,
-                                           TransponderStatus::kUnobservable};
+constexpr TransponderStatus kStatuses[] = {
+    TransponderStatus::kKnown, TransponderStatus::kOk, TransponderStatus::kPoor,
+    TransponderStatus::kUnobservable, TransponderStatus::kAmbiguous};
 constexpr RangeUse kRangeUses[] = {RangeUse::kUsed, RangeUse::kUnitError, RangeUse::kOutlier,
                                    RangeUse::kNotLocated, RangeUse::kMultipath};
 constexpr TerminationType kTerminations[] = {
@@ -59,6 +59,12 @@ Json to_json(const TransponderResult& t) {
   j["ranges_rejected"] = t.ranges_rejected;
   j["rms_residual_m"] = number(t.rms_residual_m);
   j["status"] = to_string(t.status);
+  // Only an ambiguous row has a second candidate; the other rows are written
+  // as before, so surveys without one still read in an older program.
+  if (t.status == TransponderStatus::kAmbiguous) {
+    j["x_alt_m"] = number(t.x_alt_m);
+    j["y_alt_m"] = number(t.y_alt_m);
+  }
   return j;
 }
 
@@ -94,6 +100,9 @@ Json to_json(const Summary& s) {
   j["transponders_ok"] = s.transponders_ok;
   j["transponders_poor"] = s.transponders_poor;
   j["transponders_unobservable"] = s.transponders_unobservable;
+  if (s.transponders_ambiguous > 0) {
+    j["transponders_ambiguous"] = s.transponders_ambiguous;
+  }
   j["residual_rms_m"] = number(s.residual_rms_m);
   j["variance_factor"] = number(s.variance_factor);
   j["unexplained_cycle_share"] = number(s.unexplained_cycle_share);
@@ -314,6 +323,10 @@ TransponderResult transponder_from(const Json& value, const std::string& path) {
   t.ranges_rejected = f.int32("ranges_rejected");
   t.rms_residual_m = f.real("rms_residual_m");
   t.status = f.name_of("status", kStatuses, "status");
+  if (f.has("x_alt_m") || f.has("y_alt_m")) {
+    t.x_alt_m = f.real("x_alt_m");
+    t.y_alt_m = f.real("y_alt_m");
+  }
   f.no_others();
   return t;
 }
@@ -353,6 +366,9 @@ Summary summary_from(const Json& value, const std::string& path) {
   s.transponders_ok = f.int32("transponders_ok");
   s.transponders_poor = f.int32("transponders_poor");
   s.transponders_unobservable = f.int32("transponders_unobservable");
+  if (f.has("transponders_ambiguous")) {
+    s.transponders_ambiguous = f.int32("transponders_ambiguous");
+  }
   s.residual_rms_m = f.real("residual_rms_m");
   s.variance_factor = f.real("variance_factor");
   s.unexplained_cycle_share = f.real("unexplained_cycle_share");

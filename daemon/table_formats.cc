@@ -89,7 +89,8 @@ std::vector<MovedTransponder> moved_transponders(const Survey& survey,
                                                  double tolerance_m) {
   std::vector<MovedTransponder> moved;
   for (const TransponderResult& t : survey.transponders) {
-    if (!has_position(t)) {
+    // An ambiguous position may be the mirror image: no evidence of a move.
+    if (!has_position(t) || t.status == TransponderStatus::kAmbiguous) {
       continue;
     }
     const auto entry = std::find_if(unit_table.begin(), unit_table.end(),

@@ -39,7 +39,7 @@ constexpr char kBinary[] = LPRCAL_BIN_DIR "/lprcal";
 
 constexpr char kTableHeader[] =
     "transponder,x_m,y_m,z_m,sigma_x_m,sigma_y_m,error_radius95_m,ranges_used,ranges_rejected,"
-    "rms_residual_m,status";
+    "rms_residual_m,status,x_alt_m,y_alt_m";
 constexpr char kTrajectoryHeader[] = "cycle,time_s,x_m,y_m";
 
 // Positions the solver reports must be this close to the simulated truth.

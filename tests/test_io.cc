@@ -809,10 +809,10 @@ TEST(IoTableCsv, WritesOneRowPerTransponderWithEmptyNotGivenFields) {
   survey.transponders = {known, ok, unobservable};
   EXPECT_EQ(format_table_csv(survey),
             "transponder,x_m,y_m,z_m,sigma_x_m,sigma_y_m,error_radius95_m,ranges_used,"
-            "ranges_rejected,rms_residual_m,status\n"
-            "1,0.0000,10.0000,-6.5000,0.0000,0.0000,0.0000,40,1,0.0213,known\n"
-            "2,12.3456,0.0000,-6.5000,0.0123,0.5000,0.0400,38,0,0.0300,ok\n"
-            "3,,,,,,,2,0,,unobservable\n");
+            "ranges_rejected,rms_residual_m,status,x_alt_m,y_alt_m\n"
+            "1,0.0000,10.0000,-6.5000,0.0000,0.0000,0.0000,40,1,0.0213,known,,\n"
+            "2,12.3456,0.0000,-6.5000,0.0123,0.5000,0.0400,38,0,0.0300,ok,,\n"
+            "3,,,,,,,2,0,,unobservable,,\n");
 }
 
 TEST(IoTrajectoryCsv, WritesLocatedPositionsOnly) {

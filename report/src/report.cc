@@ -70,6 +70,8 @@ const char* status_colour(TransponderStatus status) {
       return "#e07800";
     case TransponderStatus::kUnobservable:
       return "#c62828";
+    case TransponderStatus::kAmbiguous:
+      return "#8e24aa";
   }
   return "#000000";
 }
@@ -479,11 +481,14 @@ Verdict verdict_of(const Prepared& p) {
   }
   std::vector<int> poor;
   std::vector<int> unobservable;
+  std::vector<int> ambiguous;
   for (const TransponderResult& t : p.survey->transponders) {
     if (t.status == TransponderStatus::kPoor) {
       poor.push_back(t.id);
     } else if (t.status == TransponderStatus::kUnobservable) {
       unobservable.push_back(t.id);
+    } else if (t.status == TransponderStatus::kAmbiguous) {
+      ambiguous.push_back(t.id);
     }
   }
   const auto list = [](const std::vector<int>& ids) {
@@ -498,7 +503,7 @@ Verdict verdict_of(const Prepared& p) {
     v.text = "the survey has no transponders";
     return v;
   }
-  if (poor.empty() && unobservable.empty()) {
+  if (poor.empty() && unobservable.empty() && ambiguous.empty()) {
     v.pass = true;
     v.text = "all " + std::to_string(p.survey->transponders.size()) +
              " transponders are within the tolerance of " + tolerance + " (" +
@@ -506,7 +511,7 @@ Verdict verdict_of(const Prepared& p) {
              std::to_string(s.transponders_known) + " known)";
     return v;
   }
-  v.text = std::to_string(poor.size() + unobservable.size()) + " of " +
+  v.text = std::to_string(poor.size() + unobservable.size() + ambiguous.size()) + " of " +
            std::to_string(p.survey->transponders.size()) + " transponders fail the tolerance of " +
            tolerance;
   if (!poor.empty()) {
@@ -514,6 +519,9 @@ Verdict verdict_of(const Prepared& p) {
   }
   if (!unobservable.empty()) {
     v.text += "; unobservable (not located by this drive): " + list(unobservable);
+  }
+  if (!ambiguous.empty()) {
+    v.text += "; ambiguous (the drive cannot tell the side of its track): " + list(ambiguous);
   }
   return v;
 }
@@ -760,6 +768,16 @@ void site_map(std::string& out, const Prepared& p) {
       svg += "<circle cx=\"" + px(x) + "\" cy=\"" + px(y) + "\" r=\"5\" fill=\"" + colour +
              "\" class=\"marker\"/>";
     }
+    // An ambiguous transponder's mirror image is as likely: drawn hollow, joined to it.
+    if (t->status() == TransponderStatus::kAmbiguous && std::isfinite(t->result->x_alt_m) &&
+        std::isfinite(t->result->y_alt_m)) {
+      const double ax = f.x(t->result->x_alt_m);
+      const double ay = f.y(t->result->y_alt_m);
+      svg += "<line x1=\"" + px(x) + "\" y1=\"" + px(y) + "\" x2=\"" + px(ax) + "\" y2=\"" +
+             px(ay) + "\" stroke=\"" + colour + "\" stroke-dasharray=\"4 3\"/>";
+      svg += "<circle cx=\"" + px(ax) + "\" cy=\"" + px(ay) + "\" r=\"5\" fill=\"none\" stroke=\"" +
+             colour + "\" stroke-width=\"1.5\"/>";
+    }
     svg += "<text x=\"" + px(x + 8) + "\" y=\"" + px(y - 7) + "\" class=\"label\">" +
            std::to_string(t->id) + "</text>";
   }
@@ -799,6 +817,9 @@ void site_map(std::string& out, const Prepared& p) {
          "\"></i>ok</span>";
   out += "<span><i style=\"background:" + std::string(status_colour(TransponderStatus::kPoor)) +
          "\"></i>poor</span>";
+  out +=
+      "<span><i style=\"background:" + std::string(status_colour(TransponderStatus::kAmbiguous)) +
+      "\"></i>ambiguous (either side of its track)</span>";
   out += "<span><i class=\"given\"></i>x or y given</span>";
   out +=
       "<span id=\"ellipse-scale\"><i class=\"ellipse-key\"></i>95 % error ellipse, "
@@ -1269,6 +1290,9 @@ void results_table(std::string& out, const Prepared& p) {
       check = status == TransponderStatus::kKnown ? "pass (given)" : "pass";
     } else if (status == TransponderStatus::kPoor) {
       check = "FAIL: r95 > " + fixed(p.site.tolerance_m, 3);
+    } else if (status == TransponderStatus::kAmbiguous && r != nullptr) {
+      check = "FAIL: side of the track undecided, or at " + fixed(r->x_alt_m, 4) + ", " +
+              fixed(r->y_alt_m, 4);
     } else {
       check = "FAIL: no position";
     }
@@ -1399,7 +1423,7 @@ void summary_facts(std::string& out, const Prepared& p) {
   const auto fact = [&](const std::string& key, const std::string& value) {
     out += "<div><dt>" + key + "</dt><dd>" + value + "</dd></div>";
   };
-  std::size_t statuses[4] = {0, 0, 0, 0};
+  std::size_t statuses[5] = {0, 0, 0, 0, 0};
   for (const Transponder& t : p.transponders) {
     ++statuses[static_cast<int>(t.status())];
   }
@@ -1409,7 +1433,8 @@ void summary_facts(std::string& out, const Prepared& p) {
            count_text(statuses[static_cast<int>(TransponderStatus::kPoor)]) + " poor, " +
            count_text(statuses[static_cast<int>(TransponderStatus::kKnown)]) + " known, " +
            count_text(statuses[static_cast<int>(TransponderStatus::kUnobservable)]) +
-           " unobservable");
+           " unobservable, " +
+           count_text(statuses[static_cast<int>(TransponderStatus::kAmbiguous)]) + " ambiguous");
   fact("ranges",
        count_text(p.drive.ranges.size()) + ": " + count_text(p.use_count[index_of(Use::kUsed)]) +
            " used, " + count_text(p.use_count[index_of(Use::kOutlier)]) + " outliers, " +

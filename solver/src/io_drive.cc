@@ -290,6 +290,8 @@ const std::string kUsed = "ranges_used";
 const std::string kRejected = "ranges_rejected";
 const std::string kRms = "rms_residual_m";
 const std::string kStatus = "status";
+const std::string kXAlt = "x_alt_m";
+const std::string kYAlt = "y_alt_m";
 const std::string kDistance = "distance_m";
 const std::string kHeadingChange = "heading_change_rad";
 
@@ -462,7 +464,9 @@ std::vector<TransponderResult> parse_table_csv(const std::string& text,
                                 {kSigmaX, &TransponderResult::sigma_x_m},
                                 {kSigmaY, &TransponderResult::sigma_y_m},
                                 {kRadius, &TransponderResult::error_radius95_m},
-                                {kRms, &TransponderResult::rms_residual_m}};
+                                {kRms, &TransponderResult::rms_residual_m},
+                                {kXAlt, &TransponderResult::x_alt_m},
+                                {kYAlt, &TransponderResult::y_alt_m}};
 
   std::vector<TransponderResult> rows;
   FirstListing first_listing;
@@ -494,15 +498,31 @@ std::vector<TransponderResult> parse_table_csv(const std::string& text,
       bool known = false;
       for (const TransponderStatus status :
            {TransponderStatus::kKnown, TransponderStatus::kOk, TransponderStatus::kPoor,
-            TransponderStatus::kUnobservable}) {
+            TransponderStatus::kUnobservable, TransponderStatus::kAmbiguous}) {
         if (name == to_string(status)) {
           t.status = status;
           known = true;
         }
       }
       if (!known) {
-        row.fail(kStatus, "expected known, ok, poor or unobservable, got " + quoted(name));
+        row.fail(kStatus,
+                 "expected known, ok, poor, unobservable or ambiguous, got " + quoted(name));
       }
+    }
+    // The second candidate belongs to an ambiguous row, and an ambiguous row
+    // has one: a reader must never take one of two mirror images for a survey.
+    const bool has_alternative = !std::isnan(t.x_alt_m) || !std::isnan(t.y_alt_m);
+    if (std::isnan(t.x_alt_m) != std::isnan(t.y_alt_m)) {
+      row.fail(std::isnan(t.x_alt_m) ? kXAlt : kYAlt,
+               "missing value (x_alt_m and y_alt_m are given together)");
+    }
+    if (t.status == TransponderStatus::kAmbiguous && (!has_alternative || std::isnan(t.x_m))) {
+      row.fail(has_alternative ? kX : kXAlt,
+               "an ambiguous row gives both candidates, x_m,y_m and x_alt_m,y_alt_m");
+    }
+    if (t.status != TransponderStatus::kAmbiguous && has_alternative) {
+      row.fail(kXAlt, "only an ambiguous row has a second candidate, this one is " +
+                          std::string(to_string(t.status)));
     }
     first_listing.require_new(t.id, kTransponder, "transponder", row);
     rows.push_back(t);

@@ -51,7 +51,7 @@ constexpr int kTruthDecimals = 6;  // 1 um: truth must not limit an accuracy che
 std::string format_table_csv(const Survey& survey) {
   std::string out =
       "transponder,x_m,y_m,z_m,sigma_x_m,sigma_y_m,error_radius95_m,ranges_used,ranges_rejected,"
-      "rms_residual_m,status\n";
+      "rms_residual_m,status,x_alt_m,y_alt_m\n";
   for (const TransponderResult& t : survey.transponders) {
     append_integer(&out, t.id);
     for (double value : {t.x_m, t.y_m, t.z_m, t.sigma_x_m, t.sigma_y_m, t.error_radius95_m}) {
@@ -66,6 +66,10 @@ std::string format_table_csv(const Survey& survey) {
     append_fixed(&out, t.rms_residual_m, kCoordinateDecimals);
     out += ',';
     out += to_string(t.status);
+    for (double value : {t.x_alt_m, t.y_alt_m}) {
+      out += ',';
+      append_fixed(&out, value, kCoordinateDecimals);
+    }
     out += '\n';
   }
   return out;

@@ -19,6 +19,8 @@ const char* to_string(TransponderStatus status) {
       return "poor";
     case TransponderStatus::kUnobservable:
       return "unobservable";
+    case TransponderStatus::kAmbiguous:
+      return "ambiguous";
   }
   return "?";
 }
@@ -107,14 +109,19 @@ bool parse_site_kind(const std::string& text, SiteKind* kind) {
 }
 
 std::string Summary::one_line() const {
+  // Written only where there are any, so summaries of other drives read as before.
+  const std::string ambiguous = transponders_ambiguous > 0
+                                    ? ", " + std::to_string(transponders_ambiguous) + " ambiguous"
+                                    : "";
   char buffer[512];
   std::snprintf(buffer, sizeof buffer,
                 "%s: objective %s, %d iterations, cost %.6g -> %.6g, rms residual %.4f m, "
-                "%.3f s (start %.3f s); transponders %d ok, %d poor, %d unobservable, %d known; "
+                "%.3f s (start %.3f s); transponders %d ok, %d poor, %d unobservable%s, %d known; "
                 "ranges %d used, %d rejected",
                 to_string(termination), objective.c_str(), iterations, initial_cost, final_cost,
                 residual_rms_m, total_seconds, start_seconds, transponders_ok, transponders_poor,
-                transponders_unobservable, transponders_known, ranges_used, ranges_rejected);
+                transponders_unobservable, ambiguous.c_str(), transponders_known, ranges_used,
+                ranges_rejected);
   std::string line = buffer;
   if (ranges_multipath > 0) {
     line += " (" + std::to_string(ranges_multipath) + " as multipath before the solve)";

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <numeric>
 
+#include "ambiguity.h"
 #include "block_system.h"
 #include "continuous_trajectory.h"
 #include "levenberg_marquardt.h"
@@ -394,6 +395,79 @@ Attempt run_attempts(const Problem& problem, const Site& site, const SolveOption
   return chosen;
 }
 
+// A transponder with one known coordinate still has two places on its known
+// line that a straight stretch of the drive cannot tell apart, and the start
+// values may pick the wrong one. Held there by the known value, the solve
+// bends the drive to it and the known-coordinate check would then blame the
+// known values. So each such transponder is tried on its other place, the
+// whole survey refined from there over every range but the multipath ones;
+// where that fits decisively better (by more than the mirror test's margin)
+// the survey is screened and refined again from it. Returns whether it was.
+bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
+                                  const SolveOptions& options, Attempt* chosen) {
+  const double sigma = site.range_sigma_m;
+  std::vector<char> base_allowed(problem.num_obs(), 1);
+  for (int o = 0; o < problem.num_obs(); ++o) {
+    base_allowed[o] = problem.multipath[o] != 0 ? 0 : 1;
+  }
+  auto refine = [&](State* state) {
+    std::string solver_name;
+    const internal::LmResult lm = run_refinement(problem, options, Objective::kRange, Loss::kCauchy,
+                                                 base_allowed, sigma, state, &solver_name);
+    return lm.termination == TerminationType::kFailure ? kNotGiven : lm.final_cost;
+  };
+  bool changed = false;
+  State best = chosen->state;
+  double best_cost = kNotGiven;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (problem.fixed[t][0] == problem.fixed[t][1] || best.transponder_active[t] == 0) {
+      continue;
+    }
+    const internal::MirrorTest held =
+        internal::test_mirror_image(problem, best, chosen->allowed, t, sigma * sigma);
+    if (!held.tested || (held.alternative - best.transponder[t]).norm() <= site.tolerance_m) {
+      continue;
+    }
+    if (std::isnan(best_cost)) {
+      best_cost = refine(&best);
+    }
+    State mirrored = best;
+    mirrored.transponder[t] = held.alternative;
+    const double cost = refine(&mirrored);
+    int ranges = 0;
+    for (int o = 0; o < problem.num_obs(); ++o) {
+      ranges += problem.obs[o].transponder == t && base_allowed[o] != 0 ? 1 : 0;
+    }
+    const double improvement = 2.0 * (best_cost - cost) / (sigma * sigma);
+    if (std::isfinite(improvement) &&
+        improvement > std::max(internal::kMirrorChiSquare, static_cast<double>(ranges))) {
+      best = std::move(mirrored);
+      best_cost = cost;
+      changed = true;
+    }
+  }
+  if (!changed) {
+    return false;
+  }
+  chosen->state = std::move(best);
+  chosen->allowed = base_allowed;
+  Summary& summary = chosen->summary;
+  summary.ranges_rejected =
+      reject_outliers(problem, chosen->state, sigma, options.reject_sigmas, &chosen->allowed);
+  deactivate_underdetermined(problem, chosen->allowed, &chosen->state);
+  const internal::LmResult lm =
+      run_refinement(problem, options, options.objective, options.loss, chosen->allowed, sigma,
+                     &chosen->state, &summary.linear_solver);
+  summary.iterations += lm.iterations;
+  summary.final_cost = lm.final_cost;
+  summary.termination = lm.termination;
+  summary.message = lm.message;
+  if (summary.termination == TerminationType::kConvergence) {
+    summary.unexplained_cycle_share = unexplained_cycle_share(problem, chosen->state, sigma);
+  }
+  return true;
+}
+
 // A wrong known coordinate (a typo, a moved transponder) is held by the
 // solve and absorbed: the geometry bends to it and the residual test throws
 // out the ranges that disagree. Freed one at a time, each known coordinate
@@ -609,6 +683,9 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
   }
 
   if (chosen.summary.termination == TerminationType::kConvergence) {
+    settle_sides_of_partly_known(problem, site, options, &chosen);
+  }
+  if (chosen.summary.termination == TerminationType::kConvergence) {
     check_known_coordinates(problem, site, options, chosen.state);
   }
 
@@ -624,6 +701,18 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
   }
   internal::fill_results(problem, site, chosen.state, chosen.allowed, options, &survey,
                          joint_covariance.empty() ? nullptr : &joint_covariance);
+  if (summary.termination == TerminationType::kConvergence) {
+    // A straight stretch leaves a transponder's side open: never reported as surveyed.
+    const internal::JointRefinement refine_jointly = [&](State* state) {
+      std::string solver_name;
+      const internal::LmResult lm =
+          run_refinement(problem, options, Objective::kRange, Loss::kCauchy, chosen.allowed,
+                         site.range_sigma_m, state, &solver_name);
+      return lm.termination == TerminationType::kFailure ? kNotGiven : lm.final_cost;
+    };
+    internal::classify_degenerate_geometry(problem, site, chosen.state, chosen.allowed,
+                                           refine_jointly, &survey);
+  }
   if (!calibration_results.empty()) {
     // Stated at the range sigma; scaled up as the transponders' when the residuals say worse.
     const double inflation = std::sqrt(std::max(1.0, summary.variance_factor));

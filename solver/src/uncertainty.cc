@@ -114,6 +114,9 @@ void count_status(TransponderStatus status, Summary* summary) {
     case TransponderStatus::kUnobservable:
       ++summary->transponders_unobservable;
       break;
+    case TransponderStatus::kAmbiguous:
+      ++summary->transponders_ambiguous;
+      break;
   }
 }
 

@@ -15,6 +15,9 @@ enum class TransponderStatus {
   kOk,            // 95 % error radius within the site tolerance
   kPoor,          // located, but the 95 % error radius exceeds the tolerance
   kUnobservable,  // the drive does not determine it: no position reported
+  // The drive determines it up to its mirror image about the track that saw
+  // it (a straight drive): both candidates are reported, neither is surveyed.
+  kAmbiguous,
 };
 const char* to_string(TransponderStatus status);
 
@@ -31,6 +34,10 @@ struct TransponderResult {
   int ranges_rejected = 0;
   double rms_residual_m = kNotGiven;
   TransponderStatus status = TransponderStatus::kUnobservable;
+  // kAmbiguous only: the other candidate, the mirror image that fits the
+  // ranges as well as (x_m, y_m). Not given for every other status.
+  double x_alt_m = kNotGiven;
+  double y_alt_m = kNotGiven;
 };
 
 // What the solver did with one range of the drive.
@@ -97,6 +104,7 @@ struct Summary {
   int transponders_ok = 0;
   int transponders_poor = 0;
   int transponders_unobservable = 0;
+  int transponders_ambiguous = 0;
   double residual_rms_m = 0.0;
   double variance_factor = 1.0;  // a-posteriori (sigma0 / range_sigma)^2
   // Cycles with three or more ranges to located transponders that no position

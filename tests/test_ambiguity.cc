@@ -1,0 +1,255 @@
+// Issue 3, degenerate geometry: a transponder seen only from a straight
+// stretch has a mirror image about it that fits its ranges as well. It is
+// reported `ambiguous` with both candidates, never `ok` on the wrong side;
+// curved drives, which decide the side, keep every transponder `ok`.
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "ambiguity.h"
+#include "lprcal/error.h"
+#include "lprcal/io.h"
+#include "lprcal/simulate.h"
+#include "lprcal/solve.h"
+#include "problem.h"
+
+namespace lprcal {
+namespace {
+
+std::map<int, TruePosition> truth_by_id(const Simulation& simulation) {
+  std::map<int, TruePosition> truth;
+  for (const TruePosition& t : simulation.truth) {
+    truth[static_cast<int>(t.key)] = t;
+  }
+  return truth;
+}
+
+bool has_known_coordinate(const Site& site, int id) {
+  const TransponderSpec* spec = site.find(id);
+  return spec != nullptr && (spec->x_m.has_value() || spec->y_m.has_value());
+}
+
+class StraightTrack : public ::testing::TestWithParam<int> {};
+
+// The straight crane rail: every transponder without a known coordinate has
+// an undecidable side. Each of them is ambiguous with the truth among its two
+// candidates; none is ok (or poor) away from the truth. A refused solve
+// reports no position at all, which is never silent either.
+TEST_P(StraightTrack, UndecidableSidesAreAmbiguousNeverOk) {
+  SimulationOptions options;
+  options.kind = SiteKind::kStraight;
+  options.seed = static_cast<std::uint64_t>(GetParam());
+  const Simulation simulation = simulate(options);
+  const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
+  std::printf("[straight %d] %s\n", GetParam(), survey.summary.one_line().c_str());
+  const std::map<int, TruePosition> truth = truth_by_id(simulation);
+  const double tolerance = simulation.site.tolerance_m;
+  int ambiguous = 0;
+  for (const TransponderResult& row : survey.transponders) {
+    const TruePosition& t = truth.at(row.id);
+    if (row.status == TransponderStatus::kOk || row.status == TransponderStatus::kPoor) {
+      EXPECT_LE(std::hypot(row.x_m - t.x_m, row.y_m - t.y_m), tolerance)
+          << "transponder " << row.id << " is " << to_string(row.status) << " on the wrong side";
+    }
+    if (row.status == TransponderStatus::kAmbiguous) {
+      ++ambiguous;
+      ASSERT_TRUE(std::isfinite(row.x_alt_m) && std::isfinite(row.y_alt_m)) << row.id;
+      const double first = std::hypot(row.x_m - t.x_m, row.y_m - t.y_m);
+      const double second = std::hypot(row.x_alt_m - t.x_m, row.y_alt_m - t.y_m);
+      EXPECT_LE(std::min(first, second), tolerance)
+          << "transponder " << row.id << ": neither candidate is the truth (" << first << ", "
+          << second << " m)";
+      // Mirror images about the track: metres apart, not two copies of one point.
+      EXPECT_GT(std::hypot(row.x_m - row.x_alt_m, row.y_m - row.y_alt_m), 2.0) << row.id;
+    } else {
+      EXPECT_TRUE(std::isnan(row.x_alt_m) && std::isnan(row.y_alt_m)) << row.id;
+    }
+    if (survey.summary.usable() && !has_known_coordinate(simulation.site, row.id)) {
+      EXPECT_TRUE(row.status == TransponderStatus::kAmbiguous ||
+                  row.status == TransponderStatus::kUnobservable)
+          << "transponder " << row.id << " has no known coordinate, its side is undecidable, "
+          << "yet it is " << to_string(row.status);
+    }
+  }
+  EXPECT_EQ(survey.summary.transponders_ambiguous, ambiguous);
+  if (survey.summary.usable()) {
+    EXPECT_GE(ambiguous, 10);
+    EXPECT_NE(survey.summary.one_line().find(std::to_string(ambiguous) + " ambiguous"),
+              std::string::npos);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Seeds, StraightTrack, ::testing::Values(1, 2, 3, 4, 5));
+
+struct CurvedCase {
+  SiteKind kind;
+  int seed;
+};
+
+class CurvedDrive : public ::testing::TestWithParam<CurvedCase> {};
+
+// Drives that turn decide every side: no false ambiguous.
+TEST_P(CurvedDrive, EveryTransponderStaysOk) {
+  SimulationOptions options;
+  options.kind = GetParam().kind;
+  options.seed = static_cast<std::uint64_t>(GetParam().seed);
+  const Simulation simulation = simulate(options);
+  const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  EXPECT_EQ(survey.summary.transponders_ambiguous, 0);
+  for (const TransponderResult& row : survey.transponders) {
+    EXPECT_TRUE(row.status == TransponderStatus::kOk || row.status == TransponderStatus::kKnown)
+        << "transponder " << row.id << " is " << to_string(row.status);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Sites, CurvedDrive,
+                         ::testing::Values(CurvedCase{SiteKind::kHall, 1},
+                                           CurvedCase{SiteKind::kLoop, 1},
+                                           CurvedCase{SiteKind::kSeed, 1},
+                                           CurvedCase{SiteKind::kSeed, 4}));
+
+// A known coordinate 1 m off on the straight track is named, not absorbed
+// into the ambiguous sides.
+TEST(StraightTrackKnownCoordinate, OneMetreOffIsNamed) {
+  SimulationOptions options;
+  options.kind = SiteKind::kStraight;
+  options.seed = 2;
+  Simulation simulation = simulate(options);
+  simulation.site.source = "site.toml";
+  TransponderSpec* moved = nullptr;
+  for (TransponderSpec& spec : simulation.site.transponders) {
+    if (spec.x_m && spec.y_m) {
+      moved = &spec;
+    }
+  }
+  ASSERT_NE(moved, nullptr);
+  moved->source_line = 21;
+  *moved->x_m += 1.0;
+  try {
+    const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
+    FAIL() << "a 1 m wrong known coordinate was absorbed: " << survey.summary.one_line();
+  } catch (const InputError& e) {
+    std::printf("[message] %s\n", e.what());
+    const std::string what = e.what();
+    EXPECT_EQ(e.file(), "site.toml");
+    EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
+    EXPECT_NE(what.find("transponder " + std::to_string(moved->id)), std::string::npos) << what;
+  }
+}
+
+// The mirror test on its own: antenna positions on a line cannot tell a
+// transponder from its mirror image; positions on an arc can.
+TEST(MirrorTest, LineCannotTellTheSidesAnArcCan) {
+  internal::Problem problem;
+  problem.transponder_ids = {1};
+  problem.height_difference = {-3.0};
+  problem.fixed = {{false, false}};
+  problem.known = {internal::Vec2::Zero()};
+  const internal::Vec2 transponder(40.0, 12.0);
+  auto solve_case = [&](bool arc) {
+    internal::Problem p = problem;
+    internal::State state;
+    const int n = 60;
+    p.cycle_begin.push_back(0);
+    for (int k = 0; k < n; ++k) {
+      const double x = 2.0 * k;
+      const double y = arc ? 0.01 * (x - 60.0) * (x - 60.0) : 0.0;
+      const internal::Vec2 b(x, y);
+      p.cycle_ids.push_back(k + 1);
+      p.cycle_time.push_back(0.2 * k);
+      // Deterministic noise of about 1 cm.
+      const double noise = 0.01 * std::sin(1.7 * k + 0.3);
+      const double range = std::sqrt((transponder - b).squaredNorm() + 9.0) + noise;
+      p.obs.push_back(internal::Observation{0, range, k});
+      p.obs_cycle.push_back(k);
+      p.cycle_begin.push_back(k + 1);
+      state.position.push_back(b);
+      state.position_active.push_back(1);
+    }
+    p.flagged_by_unit = {0};
+    p.multipath.assign(p.obs.size(), 0);
+    state.transponder = {transponder};
+    state.transponder_active = {1};
+    const std::vector<char> allowed(p.obs.size(), 1);
+    return internal::test_mirror_image(p, state, allowed, 0, 0.01 * 0.01);
+  };
+  const internal::MirrorTest line = solve_case(false);
+  ASSERT_TRUE(line.tested);
+  EXPECT_NEAR(line.alternative.x(), 40.0, 0.05);
+  EXPECT_NEAR(line.alternative.y(), -12.0, 0.05);
+  EXPECT_LT(std::abs(line.cost_difference), 1.0);
+  const internal::MirrorTest arc = solve_case(true);
+  ASSERT_TRUE(arc.tested);
+  // Re-fitted from the mirror image, the arc's ranges lead back to the
+  // transponder, or leave the other side far worse: decided either way.
+  const bool fell_back = (arc.alternative - transponder).norm() < 0.05;
+  EXPECT_TRUE(fell_back || arc.cost_difference > 1000.0)
+      << arc.alternative.transpose() << ", cost difference " << arc.cost_difference;
+}
+
+// The table carries both candidates of an ambiguous row and reads tables
+// written before the columns existed.
+TEST(AmbiguousTable, BothCandidatesRoundTrip) {
+  Survey survey;
+  TransponderResult ambiguous;
+  ambiguous.id = 4;
+  ambiguous.x_m = 10.0;
+  ambiguous.y_m = 5.0;
+  ambiguous.x_alt_m = 10.5;
+  ambiguous.y_alt_m = -5.25;
+  ambiguous.status = TransponderStatus::kAmbiguous;
+  TransponderResult ok;
+  ok.id = 5;
+  ok.x_m = 1.0;
+  ok.y_m = 2.0;
+  ok.status = TransponderStatus::kOk;
+  survey.transponders = {ambiguous, ok};
+  const std::string text = format_table_csv(survey);
+  EXPECT_NE(text.find("status,x_alt_m,y_alt_m\n"), std::string::npos) << text;
+  EXPECT_NE(text.find(",ambiguous,10.5000,-5.2500\n"), std::string::npos) << text;
+  EXPECT_NE(text.find(",ok,,\n"), std::string::npos) << text;
+  const std::vector<TransponderResult> rows = parse_table_csv(text, "t.csv");
+  ASSERT_EQ(rows.size(), 2U);
+  EXPECT_EQ(rows[0].status, TransponderStatus::kAmbiguous);
+  EXPECT_DOUBLE_EQ(rows[0].x_alt_m, 10.5);
+  EXPECT_DOUBLE_EQ(rows[0].y_alt_m, -5.25);
+  EXPECT_TRUE(std::isnan(rows[1].x_alt_m));
+
+  const std::vector<TransponderResult> old =
+      parse_table_csv("transponder,x_m,y_m,status\n7,1.0,2.0,ok\n", "old.csv");
+  ASSERT_EQ(old.size(), 1U);
+  EXPECT_TRUE(std::isnan(old[0].x_alt_m));
+}
+
+void expect_table_error(const std::string& text, int line, const std::string& field,
+                        const std::string& words) {
+  try {
+    parse_table_csv(text, "t.csv");
+    FAIL() << "accepted: " << text;
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), "t.csv");
+    EXPECT_EQ(e.line(), line) << e.what();
+    EXPECT_EQ(e.field(), field) << e.what();
+    EXPECT_NE(std::string(e.what()).find(words), std::string::npos) << e.what();
+  }
+}
+
+TEST(AmbiguousTable, BadRowsAreNamed) {
+  const std::string header = "transponder,x_m,y_m,status,x_alt_m,y_alt_m\n";
+  expect_table_error(header + "1,1,2,ok,,\n2,1,2,ambiguous,,\n", 3, "x_alt_m",
+                     "gives both candidates");
+  expect_table_error(header + "1,1,2,ok,3,4\n", 2, "x_alt_m", "only an ambiguous row");
+  expect_table_error(header + "1,1,2,ambiguous,3,\n", 2, "y_alt_m", "given together");
+  expect_table_error(header + "1,,,ambiguous,3,4\n", 2, "x_m", "gives both candidates");
+  expect_table_error(header + "1,1,2,mirrored,3,4\n", 2, "status", "or ambiguous");
+}
+
+}  // namespace
+}  // namespace lprcal
