@@ -703,10 +703,15 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
                          joint_covariance.empty() ? nullptr : &joint_covariance);
   if (summary.termination == TerminationType::kConvergence) {
     // A straight stretch leaves a transponder's side open: never reported as surveyed.
+    // A mirror image the drive decides is far worse within a few iterations;
+    // one it does not converges as fast as the solve did. More would cost
+    // time on every curved site for no change of status.
+    SolveOptions mirror_options = options;
+    mirror_options.max_iterations = std::min(options.max_iterations, 15);
     const internal::JointRefinement refine_jointly = [&](State* state) {
       std::string solver_name;
       const internal::LmResult lm =
-          run_refinement(problem, options, Objective::kRange, Loss::kCauchy, chosen.allowed,
+          run_refinement(problem, mirror_options, Objective::kRange, Loss::kCauchy, chosen.allowed,
                          site.range_sigma_m, state, &solver_name);
       return lm.termination == TerminationType::kFailure ? kNotGiven : lm.final_cost;
     };
