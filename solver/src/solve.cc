@@ -449,6 +449,8 @@ bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
   if (!changed) {
     return false;
   }
+  // Kept only if it stays a consistent survey of all the data, as any attempt must.
+  const Attempt before = *chosen;
   chosen->state = std::move(best);
   chosen->allowed = base_allowed;
   Summary& summary = chosen->summary;
@@ -464,6 +466,11 @@ bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
   summary.message = lm.message;
   if (summary.termination == TerminationType::kConvergence) {
     summary.unexplained_cycle_share = unexplained_cycle_share(problem, chosen->state, sigma);
+  }
+  if (summary.termination != TerminationType::kConvergence ||
+      summary.unexplained_cycle_share > std::max(before.summary.unexplained_cycle_share, 0.015)) {
+    *chosen = before;
+    return false;
   }
   return true;
 }
