@@ -37,7 +37,8 @@ constexpr int kExitBadInput = 2;
 constexpr int kExitOutputFailed = 3;
 
 struct SolveArguments {
-  std::string drive;
+  std::vector<std::string> drives;  // --drive, once or more
+  std::string drive;                // their names joined, for messages
   std::string site;
   std::string out;
   std::string trajectory;
@@ -174,8 +175,40 @@ std::string solve_report(const SolveArguments& args, const lprcal::Drive& drive,
 }
 
 int run_solve(const SolveArguments& args) {
-  const lprcal::Drive drive = lprcal::read_drive_csv(args.drive);
+  for (std::size_t d = 1; d < args.drives.size(); ++d) {
+    for (std::size_t e = 0; e < d; ++e) {
+      std::error_code ignored;
+      if (std::filesystem::weakly_canonical(args.drives[d], ignored) ==
+          std::filesystem::weakly_canonical(args.drives[e], ignored)) {
+        throw lprcal::InputError("command line", 0, "--drive",
+                                 args.drives[d] + " is given twice: its ranges would count double");
+      }
+    }
+  }
+  std::vector<lprcal::Drive> drives;
+  for (const std::string& path : args.drives) {
+    drives.push_back(lprcal::read_drive_csv(path));
+  }
+  std::vector<std::int64_t> cycle_shift;
+  const lprcal::Drive drive = lprcal::merge_drives(drives, &cycle_shift);
   const lprcal::Site site = solve_site(args);
+  if (drives.size() > 1) {
+    // Each drive would need an offset of its own (antennas and cables of
+    // another day or vehicle); one shared offset would hide that difference.
+    if (site.range_offset != lprcal::RangeOffsetModel::kNone) {
+      throw lprcal::InputError(args.site, 0, "calibration.range_offset",
+                               "a range offset per drive is not estimated yet with several "
+                               "--drive: solve each drive alone, or set range_offset = \"none\"");
+    }
+    if (!args.odometry.empty()) {
+      throw lprcal::InputError("command line", 0, "--odometry",
+                               "odometry belongs to one drive: give a single --drive with it");
+    }
+    for (std::size_t d = 1; d < drives.size(); ++d) {
+      std::printf("drive %zu (%s): cycles renumbered by %+lld\n", d + 1, args.drives[d].c_str(),
+                  static_cast<long long>(cycle_shift[d]));
+    }
+  }
   // A bad previous table is bad input, found before minutes of solving, not after.
   const std::vector<lprcal::TransponderResult> previous =
       args.previous.empty() ? std::vector<lprcal::TransponderResult>{}
@@ -353,7 +386,10 @@ int main(int argc, char** argv) {
 
   SolveArguments solve_args;
   CLI::App* solve = app.add_subcommand("solve", "Compute the transponder table from a drive");
-  solve->add_option("--drive", solve_args.drive, "Drive CSV (docs/formats.md)")->required();
+  solve
+      ->add_option("--drive", solve_args.drives,
+                   "Drive CSV (docs/formats.md); more than once: drives solved together")
+      ->required();
   solve->add_option("--site", solve_args.site, "Site TOML (docs/formats.md)")->required();
   solve->add_option("--out", solve_args.out, "Transponder table CSV to write")->required();
   solve->add_option("--trajectory", solve_args.trajectory, "Also write the antenna trajectory CSV");
@@ -459,6 +495,9 @@ int main(int argc, char** argv) {
 
   try {
     if (*solve) {
+      for (const std::string& path : solve_args.drives) {
+        solve_args.drive += (solve_args.drive.empty() ? "" : " + ") + path;
+      }
       return run_solve(solve_args);
     }
     if (*simulate) {

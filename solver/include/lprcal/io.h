@@ -3,6 +3,7 @@
 // line and field. Writers are atomic: tmp file, fsync, rename; on failure the
 // destination is left as it was and std::system_error names the path.
 
+#include <cstdint>
 #include <string>
 #include <utility>
 #include <vector>
@@ -15,6 +16,18 @@ namespace lprcal {
 
 Drive read_drive_csv(const std::string& path);
 Drive parse_drive_csv(const std::string& text, const std::string& source_name);
+
+// Several drives of one site (different days or vehicles) as one drive for
+// one solve: the cycles of each are kept apart, renumbered to follow those of
+// the drive before, and the times moved to start a minute after the drive
+// before ended, so nothing that works along a drive (the range series, the
+// growth of the start values, the motion correction) joins two drives.
+// `cycle_shift` (if given) receives, per drive, the merged number of the
+// drive's first cycle minus its own (add it to a cycle of the drive to find
+// it in the merged one). Throws InputError naming an asynchronous drive (no
+// cycle column) among several: those are solved alone.
+Drive merge_drives(const std::vector<Drive>& drives,
+                   std::vector<std::int64_t>* cycle_shift = nullptr);
 
 Site read_site_toml(const std::string& path);
 Site parse_site_toml(const std::string& text, const std::string& source_name);
