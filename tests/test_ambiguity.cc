@@ -144,54 +144,121 @@ TEST(StraightTrackKnownCoordinate, OneMetreOffIsNamed) {
   }
 }
 
+// One transponder at (40, 12) ranged from 60 antenna positions along x, on a
+// line or on an arc, with about 1 cm of deterministic noise.
+struct LineOrArc {
+  internal::Problem problem;
+  internal::State state;
+  std::vector<char> allowed;
+};
+
+LineOrArc line_or_arc(bool arc) {
+  LineOrArc c;
+  internal::Problem& p = c.problem;
+  p.transponder_ids = {1};
+  p.height_difference = {-3.0};
+  p.fixed = {{false, false}};
+  p.known = {internal::Vec2::Zero()};
+  const internal::Vec2 transponder(40.0, 12.0);
+  const int n = 60;
+  p.cycle_begin.push_back(0);
+  for (int k = 0; k < n; ++k) {
+    const double x = 2.0 * k;
+    const double y = arc ? 0.01 * (x - 60.0) * (x - 60.0) : 0.0;
+    const internal::Vec2 b(x, y);
+    p.cycle_ids.push_back(k + 1);
+    p.cycle_time.push_back(0.2 * k);
+    const double noise = 0.01 * std::sin(1.7 * k + 0.3);
+    const double range = std::sqrt((transponder - b).squaredNorm() + 9.0) + noise;
+    p.obs.push_back(internal::Observation{0, range, k});
+    p.obs_cycle.push_back(k);
+    p.cycle_begin.push_back(k + 1);
+    c.state.position.push_back(b);
+    c.state.position_active.push_back(1);
+  }
+  p.flagged_by_unit = {0};
+  p.multipath.assign(p.obs.size(), 0);
+  c.state.transponder = {transponder};
+  c.state.transponder_active = {1};
+  c.allowed.assign(p.obs.size(), 1);
+  return c;
+}
+
 // The mirror test on its own: antenna positions on a line cannot tell a
 // transponder from its mirror image; positions on an arc can.
 TEST(MirrorTest, LineCannotTellTheSidesAnArcCan) {
-  internal::Problem problem;
-  problem.transponder_ids = {1};
-  problem.height_difference = {-3.0};
-  problem.fixed = {{false, false}};
-  problem.known = {internal::Vec2::Zero()};
   const internal::Vec2 transponder(40.0, 12.0);
-  auto solve_case = [&](bool arc) {
-    internal::Problem p = problem;
-    internal::State state;
-    const int n = 60;
-    p.cycle_begin.push_back(0);
-    for (int k = 0; k < n; ++k) {
-      const double x = 2.0 * k;
-      const double y = arc ? 0.01 * (x - 60.0) * (x - 60.0) : 0.0;
-      const internal::Vec2 b(x, y);
-      p.cycle_ids.push_back(k + 1);
-      p.cycle_time.push_back(0.2 * k);
-      // Deterministic noise of about 1 cm.
-      const double noise = 0.01 * std::sin(1.7 * k + 0.3);
-      const double range = std::sqrt((transponder - b).squaredNorm() + 9.0) + noise;
-      p.obs.push_back(internal::Observation{0, range, k});
-      p.obs_cycle.push_back(k);
-      p.cycle_begin.push_back(k + 1);
-      state.position.push_back(b);
-      state.position_active.push_back(1);
-    }
-    p.flagged_by_unit = {0};
-    p.multipath.assign(p.obs.size(), 0);
-    state.transponder = {transponder};
-    state.transponder_active = {1};
-    const std::vector<char> allowed(p.obs.size(), 1);
-    return internal::test_mirror_image(p, state, allowed, 0, 0.01 * 0.01);
-  };
-  const internal::MirrorTest line = solve_case(false);
+  const LineOrArc on_line = line_or_arc(false);
+  const internal::MirrorTest line =
+      internal::test_mirror_image(on_line.problem, on_line.state, on_line.allowed, 0, 0.01 * 0.01);
   ASSERT_TRUE(line.tested);
   EXPECT_NEAR(line.alternative.x(), 40.0, 0.05);
   EXPECT_NEAR(line.alternative.y(), -12.0, 0.05);
   EXPECT_LT(std::abs(line.cost_difference), 1.0);
-  const internal::MirrorTest arc = solve_case(true);
+  const LineOrArc on_arc = line_or_arc(true);
+  const internal::MirrorTest arc =
+      internal::test_mirror_image(on_arc.problem, on_arc.state, on_arc.allowed, 0, 0.01 * 0.01);
   ASSERT_TRUE(arc.tested);
   // Re-fitted from the mirror image, the arc's ranges lead back to the
   // transponder, or leave the other side far worse: decided either way.
   const bool fell_back = (arc.alternative - transponder).norm() < 0.05;
   EXPECT_TRUE(fell_back || arc.cost_difference > 1000.0)
       << arc.alternative.transpose() << ", cost difference " << arc.cost_difference;
+}
+
+// The status decision on one transponder: the covariance against the
+// distances it was measured over, then the mirror image.
+TEST(DegenerateGeometry, StatusFromTheCovarianceAndTheMirrorImage) {
+  Site site;
+  site.range_sigma_m = 0.01;
+  site.tolerance_m = 0.15;
+  auto classify = [&](bool arc, double radius95) {
+    const LineOrArc c = line_or_arc(arc);
+    Survey survey;
+    TransponderResult row;
+    row.id = 1;
+    row.x_m = c.state.transponder[0].x();
+    row.y_m = c.state.transponder[0].y();
+    row.sigma_x_m = row.sigma_y_m = radius95 / 2.45;
+    row.cov_xy_m2 = 0.0;
+    row.error_radius95_m = radius95;
+    row.status = radius95 <= site.tolerance_m ? TransponderStatus::kOk : TransponderStatus::kPoor;
+    survey.transponders = {row};
+    // Both states classify passes are fitted already (the solution by
+    // construction, the mirror image re-fitted with the drive held, which is
+    // all the drive of this survey): their cost 1/2 sum e^2 is the refinement's.
+    const internal::JointRefinement refine = [&](internal::State* state) {
+      double cost = 0.0;
+      for (std::size_t o = 0; o < c.problem.obs.size(); ++o) {
+        const double e =
+            internal::predicted_range(c.problem, *state, c.problem.obs[o], static_cast<int>(o)) -
+            c.problem.obs[o].range_m;
+        cost += 0.5 * e * e;
+      }
+      return cost;
+    };
+    internal::classify_degenerate_geometry(c.problem, site, c.state, c.allowed, refine, &survey);
+    return survey;
+  };
+  // A 95 % radius above a fifth of the median distance (about 40 m here) is no position.
+  const Survey wide = classify(true, 9.0);
+  EXPECT_EQ(wide.transponders[0].status, TransponderStatus::kUnobservable);
+  EXPECT_TRUE(std::isnan(wide.transponders[0].x_m));
+  EXPECT_EQ(wide.summary.transponders_unobservable, 1);
+  // Well determined on the arc: stays ok.
+  const Survey arc = classify(true, 0.05);
+  EXPECT_EQ(arc.transponders[0].status, TransponderStatus::kOk);
+  EXPECT_EQ(arc.summary.transponders_ok, 1);
+  // Well determined on the line, but either side: ambiguous, the two mirror
+  // images as candidates (the one that fits a little better first).
+  const Survey line = classify(false, 0.05);
+  const TransponderResult& both = line.transponders[0];
+  EXPECT_EQ(both.status, TransponderStatus::kAmbiguous);
+  EXPECT_NEAR(both.x_m, 40.0, 0.05);
+  EXPECT_NEAR(both.x_alt_m, 40.0, 0.05);
+  EXPECT_NEAR(std::abs(both.y_m), 12.0, 0.05);
+  EXPECT_NEAR(both.y_m + both.y_alt_m, 0.0, 0.1);
+  EXPECT_EQ(line.summary.transponders_ambiguous, 1);
 }
 
 // The table carries both candidates of an ambiguous row and reads tables
