@@ -240,8 +240,13 @@ std::string count_text(std::size_t n) {
 }
 
 std::string count_text(int n) {
-  return n < 0 ? "-" + count_text(static_cast<std::size_t>(-static_cast<long long>(n)))
-               : count_text(static_cast<std::size_t>(n));
+  if (n >= 0) {
+    return count_text(static_cast<std::size_t>(n));
+  }
+  // Appended, not "-" + string: gcc 12 takes the latter for an overlapping memcpy (-Wrestrict).
+  std::string out = "-";
+  out += count_text(static_cast<std::size_t>(-static_cast<long long>(n)));
+  return out;
 }
 
 struct Transponder {
