@@ -13,15 +13,20 @@
 //    recorder, the store, the control socket, the worker — carries the full
 //    load.
 //  - Modbus TCP with lpr-unit (here too): the input block carries at most
-//    16 ranges, so 100 Hz x 16 transponders at 20x. A poll every 1 ms sees
-//    only the newest cycle; the ones in between come from the unit's cycle
-//    history (docs/protocol.md), so none is lost.
+//    16 ranges, so 100 Hz x 16 transponders, at 10x for half an hour of
+//    drive. Modbus needs one request per cycle at least (a cycle is 88
+//    registers, a read at most 125), and a loopback round trip on the 2-core
+//    machine is about 0.5 ms under load: at 20x (2000 cycles/s) that is no
+//    margin at all, and the run measures the scheduler, not lprcald
+//    (docs/reliability.md). A poll every 1 ms sees only the newest cycle; the
+//    ones in between come from the unit's cycle history (docs/protocol.md),
+//    so none is lost.
 //  - SocketCAN with lpr-unit on vcan0 runs in the qemu VM (tests/vm), where
 //    this machine's lack of KVM makes it an emulated CPU: scripts/load-vm.sh.
 //
 // Environment: LPRCAL_LOAD_SECONDS (drive length, default 3600),
-// LPRCAL_LOAD_SPEED (default 20), LPRCAL_LOAD_MODBUS_SECONDS (default 3600),
-// LPRCAL_LOAD_MODBUS_SPEED (default 20), LPRCAL_LOAD_MODBUS_HISTORY (the
+// LPRCAL_LOAD_SPEED (default 20), LPRCAL_LOAD_MODBUS_SECONDS (default 1800),
+// LPRCAL_LOAD_MODBUS_SPEED (default 10), LPRCAL_LOAD_MODBUS_HISTORY (the
 // unit's --modbus-history, default 512; 0 shows what a unit without one
 // loses), LPRCAL_LOAD_COVERAGE_S (the live
 // coverage interval, default 0: off), LPRCAL_LOAD_REPORT (a file the
@@ -393,9 +398,9 @@ TEST_F(Load, CandumpReplay100HzTimes30TranspondersAt20x) {
   expect_within_limits(f, probe);
 }
 
-TEST_F(Load, ModbusTcp100HzTimes16TranspondersAt20x) {
-  const double drive_s = env_number("LPRCAL_LOAD_MODBUS_SECONDS", 3600);
-  const double speed = env_number("LPRCAL_LOAD_MODBUS_SPEED", 20);
+TEST_F(Load, ModbusTcp100HzTimes16TranspondersAt10x) {
+  const double drive_s = env_number("LPRCAL_LOAD_MODBUS_SECONDS", 1800);
+  const double speed = env_number("LPRCAL_LOAD_MODBUS_SPEED", 10);
   const auto count = static_cast<std::uint32_t>(drive_s / kCyclePeriodS);
   constexpr int kModbusTransponders = 16;  // the input block's limit
   ASSERT_NO_FATAL_FAILURE(write_drive_csv(count, kModbusTransponders));
