@@ -594,7 +594,7 @@ void binned_start(const Drive& drive, const Site& site, const SolveOptions& opti
   // noise; the per-cycle start is told so.
   Site start_site = site;
   start_site.range_sigma_m = std::max(site.range_sigma_m, kStartSigmaM);
-  const Survey start = solve(binned, start_site, nullptr, options, {});
+  const Survey start = solve_per_cycle(binned, start_site, options, {}, false);
   if (!start.summary.usable()) {
     throw InputError(drive_name, 0, "time_s",
                      "no start values for the asynchronous drive: its ranges gathered in bins of " +

@@ -19,4 +19,11 @@ bool use_continuous_solver(const Drive& drive, const Odometry* odometry);
 Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* odometry,
                         const SolveOptions& options, const ProgressCallback& progress);
 
+// The per-cycle pipeline behind solve() (solve.cc). The binned start of an
+// asynchronous drive calls it with `test_residual_structure` false: the
+// antenna moves within a bin, so a right start leaves structured residuals,
+// and only the continuous solve's result is reported.
+Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions& options,
+                       const ProgressCallback& progress, bool test_residual_structure);
+
 }  // namespace lprcal::internal

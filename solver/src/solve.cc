@@ -10,6 +10,7 @@
 #include <numeric>
 
 #include "block_system.h"
+#include "consistency.h"
 #include "continuous_trajectory.h"
 #include "levenberg_marquardt.h"
 #include "lprcal/error.h"
@@ -213,16 +214,26 @@ double unexplained_cycle_share(const Problem& problem, const State& state, doubl
 
 namespace {
 
+internal::ConsistencyReport residual_consistency(const Problem& problem, const Site& site,
+                                                 const SolveOptions& options, const State& state,
+                                                 const std::vector<char>& allowed) {
+  internal::ConsistencyOptions consistency_options;
+  consistency_options.range_sigma_m = site.range_sigma_m;
+  consistency_options.loss_scale_m = options.loss_scale_sigmas * site.range_sigma_m;
+  return internal::check_consistency(problem, state, allowed, consistency_options);
+}
+
 // One pass of the pipeline from the start values of `attempt` on.
 struct Attempt {
   State state;
   std::vector<char> allowed;
   Summary summary;
   bool start_exhausted = false;  // no further seed block: stop retrying
+  internal::ConsistencyReport consistency;
 };
 
 Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions& options,
-                    int attempt, internal::BlockCachePtr* cache,
+                    int attempt, bool check_residuals, internal::BlockCachePtr* cache,
                     const std::function<void(const char*, double)>& report) {
   const double sigma = site.range_sigma_m;
   Attempt result;
@@ -352,15 +363,25 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
       summary.message = detail;
     }
   }
+  // A wrong basin can pass the test above: it explains its cycles with a
+  // geometry that is wrong everywhere by a little (a scale, a bent frame).
+  // The structure of the residuals tells it (run_attempts then tries the next
+  // start; solve() refuses what is reported). Not on ranges still to be
+  // calibrated: their offset and scale leave structured residuals in a right
+  // geometry too.
+  if (check_residuals && summary.termination == TerminationType::kConvergence) {
+    result.consistency = residual_consistency(problem, site, options, state, allowed);
+  }
 
   return result;
 }
 
-// The attempts of the pipeline on one problem: the first that converges, or
-// the first attempt's result with its reason if none does.
+// The attempts of the pipeline on one problem: the first that converges with
+// consistent residuals, else the first that converges, else the first
+// attempt's result with its reason.
 Attempt run_attempts(const Problem& problem, const Site& site, const SolveOptions& options,
                      const ProgressCallback& progress, const std::string& pass,
-                     double* start_seconds) {
+                     bool check_residuals, double* start_seconds) {
   // A start grown from the wrong corner of the drive can settle in a wrong but
   // self-consistent reconstruction, which the consistency test refuses; the
   // next attempt grows from a seed block elsewhere. The first attempt's
@@ -368,6 +389,7 @@ Attempt run_attempts(const Problem& problem, const Site& site, const SolveOption
   constexpr int kAttempts = 3;
   internal::BlockCachePtr cache;
   Attempt chosen;
+  int chosen_rank = -1;
   for (int attempt = 0; attempt < kAttempts; ++attempt) {
     auto report = [&](const char* stage, double fraction) {
       if (progress) {
@@ -377,17 +399,22 @@ Attempt run_attempts(const Problem& problem, const Site& site, const SolveOption
                  0.9 * fraction);
       }
     };
-    Attempt result = run_attempt(problem, site, options, attempt, &cache, report);
+    Attempt result = run_attempt(problem, site, options, attempt, check_residuals, &cache, report);
     *start_seconds += result.summary.start_seconds;
     if (result.start_exhausted) {
       break;
     }
+    // An inconsistent reconstruction is kept only while nothing better
+    // comes: the calibration passes build on a converged one, and the final
+    // test in solve() refuses it if it is what is reported.
     const bool converged = result.summary.termination == TerminationType::kConvergence;
-    if (attempt == 0 || converged) {
+    const int rank = converged ? (result.consistency.consistent() ? 2 : 1) : 0;
+    if (rank > chosen_rank) {
       result.summary.attempts = attempt + 1;
       chosen = std::move(result);
+      chosen_rank = rank;
     }
-    if (converged) {
+    if (rank == 2) {
       break;
     }
   }
@@ -507,6 +534,13 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
   if (internal::use_continuous_solver(drive, odometry)) {
     return internal::solve_continuous(drive, site, odometry, options, progress);
   }
+  return internal::solve_per_cycle(drive, site, options, progress, true);
+}
+
+namespace internal {
+
+Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions& options,
+                       const ProgressCallback& progress, bool test_residual_structure) {
   const auto started = std::chrono::steady_clock::now();
   // Before any geometry: multipath far above each transponder's range series,
   // and ranges polled during a cycle moved along it to the cycle's instant.
@@ -524,7 +558,10 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
 
   double start_seconds = 0.0;
   Problem problem = raw;
-  Attempt chosen = run_attempts(problem, site, options, progress, "", &start_seconds);
+  const bool calibrate = site.range_offset != RangeOffsetModel::kNone || site.range_scale;
+  const bool second_pass = calibrate || series.polled_within_cycle;
+  Attempt chosen = run_attempts(problem, site, options, progress, "",
+                                test_residual_structure && !second_pass, &start_seconds);
 
   // A second pass on better ranges: those polled during a cycle moved to its
   // instant along the reconstructed drive (the series curve is coarse where a
@@ -532,10 +569,9 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
   // with the geometry and taken out. The pipeline runs again on the corrected
   // ranges (its residual test and consistency check then see true ranges),
   // and the calibration is refined jointly once more from its result.
-  const bool calibrate = site.range_offset != RangeOffsetModel::kNone || site.range_scale;
   std::vector<RangeCalibrationResult> calibration_results;
   std::vector<Mat2> joint_covariance;
-  if ((calibrate || series.polled_within_cycle) && has_state(problem, chosen)) {
+  if (second_pass && has_state(problem, chosen)) {
     const internal::RobustLoss loss{options.loss, options.loss_scale_sigmas * site.range_sigma_m};
     Problem measured = internal::build_problem(drive, site);
     measured.multipath = raw.multipath;
@@ -585,8 +621,8 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
         break;  // nothing new to run the pipeline on
       }
       problem = internal::corrected_problem(raw, calibration);
-      Attempt again =
-          run_attempts(problem, site, options, progress, "second pass: ", &start_seconds);
+      Attempt again = run_attempts(problem, site, options, progress,
+                                   "second pass: ", test_residual_structure, &start_seconds);
       if (!has_state(problem, again)) {
         chosen = std::move(again);
         break;
@@ -610,6 +646,15 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
 
   if (chosen.summary.termination == TerminationType::kConvergence) {
     check_known_coordinates(problem, site, options, chosen.state);
+    // Once more on what is reported: the joint calibration above moved the geometry.
+    if (test_residual_structure) {
+      chosen.consistency =
+          residual_consistency(problem, site, options, chosen.state, chosen.allowed);
+    }
+    if (!chosen.consistency.consistent()) {
+      chosen.summary.termination = TerminationType::kNoConvergence;
+      chosen.summary.message = chosen.consistency.reason;
+    }
   }
 
   Survey survey;
@@ -624,6 +669,23 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
   }
   internal::fill_results(problem, site, chosen.state, chosen.allowed, options, &survey,
                          joint_covariance.empty() ? nullptr : &joint_covariance);
+  if (summary.termination == TerminationType::kConvergence) {
+    // Placed, but the ranges fit the mirror image as well: the error radius
+    // reaches the other image, and the status is never ok.
+    const internal::ConsistencyReport& consistency = chosen.consistency;
+    for (std::size_t i = 0; i < consistency.undecided_side.size(); ++i) {
+      const int id = problem.transponder_ids[consistency.undecided_side[i]];
+      for (TransponderResult& row : survey.transponders) {
+        if (row.id != id || row.status != TransponderStatus::kOk) {
+          continue;
+        }
+        row.status = TransponderStatus::kPoor;
+        row.error_radius95_m = std::max(row.error_radius95_m, consistency.mirror_distance_m[i]);
+        --summary.transponders_ok;
+        ++summary.transponders_poor;
+      }
+    }
+  }
   if (!calibration_results.empty()) {
     // Stated at the range sigma; scaled up as the transponders' when the residuals say worse.
     const double inflation = std::sqrt(std::max(1.0, summary.variance_factor));
@@ -665,5 +727,7 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
   }
   return survey;
 }
+
+}  // namespace internal
 
 }  // namespace lprcal
