@@ -236,15 +236,6 @@ ConsistencyReport check_consistency(const Problem& problem, const State& state,
       }
       return cost;
     };
-    // Positions this close to one line leave the side to the few centimetres
-    // they stray from it, which a wrong reconstruction bends as it likes (a
-    // straight track reconstructed with transponders in their mirror images
-    // strayed 0.3 m; the loop's least bent decided side has 0.8 m).
-    if (line.across_spread < options.min_across_spread_m) {
-      report.undecided_side.push_back(t);
-      report.mirror_distance_m.push_back((image - state.transponder[t]).norm());
-      continue;
-    }
     trial.transponder[t] = hold_known(image);
     constexpr int kRounds = 2;
     for (int round = 0; round < kRounds; ++round) {
@@ -262,8 +253,14 @@ ConsistencyReport check_consistency(const Problem& problem, const State& state,
     }
     const double distance = (trial.transponder[t] - state.transponder[t]).norm();
     const double chi2 = 2.0 * (cost_of(trial) - cost_of(state)) / sigma2;
+    // Decided by the sum alone is not enough: a reconstruction with mirrored
+    // transponders bends a straight track by up to a metre until their
+    // images cost a little on every range (0.05-0.2 per range, 60-235 in
+    // all); the least decided right sides of loop seeds 1-10 cost 1.9-2.4
+    // per range, the hall's and the seed site's tens.
+    const double per_range = chi2 / static_cast<double>(observations[t].size());
     if (trial.transponder[t].allFinite() && distance > 10.0 * options.loss_scale_m &&
-        chi2 < options.min_mirror_chi2) {
+        (chi2 < options.min_mirror_chi2 || per_range < options.min_mirror_chi2_per_range)) {
       report.undecided_side.push_back(t);
       report.mirror_distance_m.push_back(distance);
     }

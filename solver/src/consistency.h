@@ -25,9 +25,9 @@ struct ConsistencyOptions {
   // A mirror image this close in chi-square to the reported position is
   // indistinguishable by the ranges (25: five sigma).
   double min_mirror_chi2 = 25.0;
-  // Positions that see a transponder and stray less than this from their
-  // line (standard deviation across it) do not decide its side.
-  double min_across_spread_m = 0.5;
+  // ... and this much per range of the transponder: on average each of its
+  // ranges must speak against the image by a standard deviation.
+  double min_mirror_chi2_per_range = 0.8;
 };
 
 struct TransponderConsistency {
