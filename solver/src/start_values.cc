@@ -182,26 +182,75 @@ struct Upgrade {
   }
 };
 
-double upgrade_residuals(const Factorisation& f, const Upgrade& g, Eigen::VectorXd* residuals) {
+// Gauss-Newton normal equations of the upgrade's residuals, with the analytic
+// Jacobian: r_ki = |T_i - B_k| - h_ik, T_i = M u_i, B_k = -M^-T v_k / 2 + t.
+// Accumulated in place, so an iteration costs one pass over the block's ranges
+// (a forward-difference Jacobian cost six, and allocated each time).
+double upgrade_normal_equations(const Factorisation& f, const Upgrade& g,
+                                Eigen::Matrix<double, 5, 5>* jtj,
+                                Eigen::Matrix<double, 5, 1>* jtr) {
   const int m = static_cast<int>(f.u.rows());
   const int n = static_cast<int>(f.v.rows());
-  residuals->resize(m * n);
   const Mat2 mm = g.m();
   const Mat2 mit = g.m_inverse_transpose();
+  jtj->setZero();
+  jtr->setZero();
+  double cost = 0.0;
+  for (int k = 0; k < n; ++k) {
+    const double v0 = f.v(k, 0);
+    const double v1 = f.v(k, 1);
+    const Vec2 b = -0.5 * mit * Vec2(v0, v1) + g.t;
+    // dB/d(a, b, c); dB/dt is the identity.
+    const Vec2 db_da(0.5 * v0 / (g.a * g.a), -0.5 * g.b * v0 / (g.a * g.a * g.c));
+    const Vec2 db_db(0.0, 0.5 * v0 / (g.a * g.c));
+    const Vec2 db_dc(0.0, -0.5 * g.b * v0 / (g.a * g.c * g.c) + 0.5 * v1 / (g.c * g.c));
+    for (int i = 0; i < m; ++i) {
+      const double u0 = f.u(i, 0);
+      const double u1 = f.u(i, 1);
+      const Vec2 d = mm * Vec2(u0, u1) - b;
+      const double length = d.norm();
+      const double r = length - f.horizontal(i, k);
+      cost += r * r;
+      const Vec2 unit = d / std::max(length, 1e-12);
+      const double j[5] = {unit.x() * u0 - unit.dot(db_da), unit.x() * u1 - unit.dot(db_db),
+                           unit.y() * u1 - unit.dot(db_dc), -unit.x(), -unit.y()};
+      // The upper triangle by hand: Eigen's rank update of a 5x5 cost twice the rest.
+      for (int row = 0; row < 5; ++row) {
+        (*jtr)(row) += r * j[row];
+        for (int col = row; col < 5; ++col) {
+          (*jtj)(row, col) += j[row] * j[col];
+        }
+      }
+    }
+  }
+  for (int row = 0; row < 5; ++row) {
+    for (int col = 0; col < row; ++col) {
+      (*jtj)(row, col) = (*jtj)(col, row);
+    }
+  }
+  return cost;
+}
+
+double upgrade_cost(const Factorisation& f, const Upgrade& g) {
+  const int m = static_cast<int>(f.u.rows());
+  const int n = static_cast<int>(f.v.rows());
+  const Mat2 mm = g.m();
+  const Mat2 mit = g.m_inverse_transpose();
+  double cost = 0.0;
   for (int k = 0; k < n; ++k) {
     const Vec2 b = -0.5 * mit * Vec2(f.v(k, 0), f.v(k, 1)) + g.t;
     for (int i = 0; i < m; ++i) {
-      const Vec2 t = mm * Vec2(f.u(i, 0), f.u(i, 1));
-      (*residuals)(k * m + i) = (t - b).norm() - f.horizontal(i, k);
+      const double r = (mm * Vec2(f.u(i, 0), f.u(i, 1)) - b).norm() - f.horizontal(i, k);
+      cost += r * r;
     }
   }
-  return residuals->squaredNorm();
+  return cost;
 }
 
 Upgrade fit_upgrade(const Factorisation& f, Upgrade g, double* cost) {
-  Eigen::VectorXd r;
-  Eigen::VectorXd r_plus;
-  double current = upgrade_residuals(f, g, &r);
+  Eigen::Matrix<double, 5, 5> jtj;
+  Eigen::Matrix<double, 5, 1> jtr;
+  double current = upgrade_normal_equations(f, g, &jtj, &jtr);
   double lambda = 1e-3;
   auto parameters = [](const Upgrade& x) {
     Eigen::Matrix<double, 5, 1> p;
@@ -218,30 +267,18 @@ Upgrade fit_upgrade(const Factorisation& f, Upgrade g, double* cost) {
   };
   for (int iteration = 0; iteration < 60; ++iteration) {
     const Eigen::Matrix<double, 5, 1> p = parameters(g);
-    Eigen::MatrixXd jacobian(r.size(), 5);
-    for (int j = 0; j < 5; ++j) {
-      Eigen::Matrix<double, 5, 1> q = p;
-      const double h = 1e-6 * std::max(1.0, std::abs(p(j)));
-      q(j) += h;
-      upgrade_residuals(f, from(q), &r_plus);
-      jacobian.col(j) = (r_plus - r) / h;
-    }
-    const Eigen::Matrix<double, 5, 5> jtj = jacobian.transpose() * jacobian;
-    const Eigen::Matrix<double, 5, 1> jtr = jacobian.transpose() * r;
     bool improved = false;
     while (lambda < 1e10) {
       Eigen::Matrix<double, 5, 5> damped = jtj;
       damped.diagonal() += lambda * jtj.diagonal().cwiseMax(1e-9);
       const Eigen::Matrix<double, 5, 1> step = -damped.ldlt().solve(jtr);
       const Upgrade candidate = from(p + step);
-      Eigen::VectorXd r_candidate;
       const double value = (candidate.a > 0.0 && std::abs(candidate.c) > 1e-9)
-                               ? upgrade_residuals(f, candidate, &r_candidate)
+                               ? upgrade_cost(f, candidate)
                                : std::numeric_limits<double>::infinity();
       if (std::isfinite(value) && value < current) {
-        const bool small = current - value < 1e-10 * current;
+        const bool small = current - value < 1e-8 * current;
         g = candidate;
-        r = r_candidate;
         current = value;
         lambda = std::max(lambda / 4.0, 1e-12);
         improved = !small;
@@ -252,6 +289,7 @@ Upgrade fit_upgrade(const Factorisation& f, Upgrade g, double* cost) {
     if (!improved) {
       break;
     }
+    upgrade_normal_equations(f, g, &jtj, &jtr);
   }
   *cost = current;
   return g;
@@ -297,7 +335,6 @@ bool factorize_block(const Problem& problem, const Visibility& visibility, const
   // Starts: a log-spaced grid over the scale, aspect and shear of M, and the
   // shift from the positions' centroid to the transponders' at a few places.
   std::vector<std::pair<double, Upgrade>> starts;
-  Eigen::VectorXd r;
   const double spread = std::sqrt(f.horizontal.array().square().mean());
   for (double a : {0.5, 1.0, 2.0}) {
     for (double aspect : {0.5, 1.0, 2.0}) {
@@ -309,7 +346,7 @@ bool factorize_block(const Problem& problem, const Visibility& visibility, const
           g.b = a * shear;
           const double angle = shift * kPi / 2.0;
           g.t = Vec2(std::cos(angle), std::sin(angle)) * (shift == 0 ? 0.0 : 0.5 * spread);
-          starts.push_back({upgrade_residuals(f, g, &r), g});
+          starts.push_back({upgrade_cost(f, g), g});
         }
       }
     }
@@ -319,12 +356,25 @@ bool factorize_block(const Problem& problem, const Visibility& visibility, const
   constexpr std::size_t kRefinedStarts = 12;
   double best_cost = std::numeric_limits<double>::infinity();
   Upgrade best;
+  // Starts that end in the same basin end at the same cost; once three have
+  // reached the lowest one, the other starts are not tried (on the loop most
+  // blocks reach their minimum from the first three starts of twelve).
+  constexpr int kAgreeingStarts = 3;
+  int agreeing = 0;
   for (std::size_t s = 0; s < std::min(kRefinedStarts, starts.size()); ++s) {
     double cost = 0.0;
     const Upgrade g = fit_upgrade(f, starts[s].second, &cost);
+    if (std::abs(cost - best_cost) <= 1e-6 * best_cost) {
+      ++agreeing;
+    } else if (cost < best_cost) {
+      agreeing = 1;
+    }
     if (cost < best_cost) {
       best_cost = cost;
       best = g;
+    }
+    if (agreeing >= kAgreeingStarts) {
+      break;
     }
   }
   if (!std::isfinite(best_cost)) {
@@ -378,19 +428,19 @@ ActiveSet gauge_active_set(const Problem& problem, const State& state,
 
 LmResult refine(const Problem& problem, const State& shape, const std::vector<char>& allowed,
                 const std::array<int, 2>& gauge, double loss_scale, int max_iterations, int threads,
-                State* state) {
+                State* state, double function_tolerance = 1e-8) {
   const ActiveSet active = gauge_active_set(problem, shape, allowed, gauge);
   SchurSolver solver(problem, active, LinearSolverType::kAutomatic, 600, threads);
   RangeObjective objective(problem, RobustLoss{Loss::kCauchy, loss_scale});
   LmOptions options;
   options.max_iterations = max_iterations;
-  options.function_tolerance = 1e-8;
+  options.function_tolerance = function_tolerance;
   options.parameter_tolerance = 1e-8;
   return levenberg_marquardt(problem, active, objective, solver, options, state);
 }
 
-BlockSolution solve_block(const Problem& problem, const Visibility& visibility, const Block& block,
-                          double sigma, int threads) {
+BlockSolution solve_block_locally(const Problem& problem, const Visibility& visibility,
+                                  const Block& block, double sigma, int threads) {
   BlockSolution solution;
   State& state = solution.state;
   state.resize(problem);
@@ -460,6 +510,57 @@ BlockSolution solve_block(const Problem& problem, const Visibility& visibility, 
   return solution;
 }
 
+// Solves a block on a problem of its own: the block's transponders and cycles
+// and only the ranges between them. Its refinements then cost what the block
+// holds (a few hundred ranges), not what the whole drive holds, which made
+// the block solutions grow with the drive times the number of blocks.
+BlockSolution solve_block(const Problem& problem, const Visibility& visibility, const Block& block,
+                          double sigma, int threads) {
+  Problem sub;
+  std::vector<int> local(problem.num_transponders(), -1);
+  Block local_block;
+  for (std::size_t i = 0; i < block.transponders.size(); ++i) {
+    const int t = block.transponders[i];
+    local[t] = static_cast<int>(i);
+    local_block.transponders.push_back(static_cast<int>(i));
+    sub.transponder_ids.push_back(problem.transponder_ids[t]);
+    sub.height_difference.push_back(problem.height_difference[t]);
+    sub.fixed.push_back({false, false});
+    sub.known.push_back(Vec2::Zero());
+    sub.flagged_by_unit.push_back(0);
+  }
+  sub.cycle_begin.push_back(0);
+  for (std::size_t c = 0; c < block.cycles.size(); ++c) {
+    const int k = block.cycles[c];
+    local_block.cycles.push_back(static_cast<int>(c));
+    sub.cycle_ids.push_back(problem.cycle_ids[k]);
+    sub.cycle_time.push_back(problem.cycle_time[k]);
+    for (int o : visibility.by_cycle[k]) {
+      Observation observation = problem.obs[o];
+      if (local[observation.transponder] < 0) {
+        continue;
+      }
+      observation.transponder = local[observation.transponder];
+      sub.obs.push_back(observation);
+      sub.obs_cycle.push_back(static_cast<int>(c));
+    }
+    sub.cycle_begin.push_back(sub.num_obs());
+  }
+  const Visibility sub_visibility = build_visibility(sub, {});
+  BlockSolution solution = solve_block_locally(sub, sub_visibility, local_block, sigma, threads);
+  solution.transponders = block.transponders;
+  if (!solution.state.transponder.empty()) {
+    for (std::size_t i = 0; i < block.transponders.size(); ++i) {
+      solution.coordinates.push_back(solution.state.transponder[i]);
+    }
+  }
+  for (int& g : solution.gauge) {
+    g = g >= 0 ? block.transponders[g] : g;
+  }
+  solution.state = State{};
+  return solution;
+}
+
 }  // namespace
 
 struct BlockCache {
@@ -502,11 +603,6 @@ class Grower {
       for (const Block& block : blocks) {
         BlockSolution solution = solve_block(problem_, visibility_, block, sigma_, threads_);
         if (solution.ok && solution.score >= kMinBlockSpread) {
-          solution.transponders = block.transponders;
-          for (int t : block.transponders) {
-            solution.coordinates.push_back(solution.state.transponder[t]);
-          }
-          solution.state = State{};  // only the block's own transponders are kept
           (*cache)->good.push_back(std::move(solution));
         }
       }
@@ -681,6 +777,16 @@ class Grower {
 
   void joint_refine(int max_iterations) {
     refine(problem_, state_, allowed_, gauge_, loss_.scale, max_iterations, threads_, &state_);
+  }
+
+  // The refinements between growth rounds only steady what the next round
+  // builds on; the last digits of the cost are the final refinement's job.
+  // Their iterations over the whole drive were a fifth of the start's work.
+  void growth_refine() {
+    constexpr int kGrowthIterations = 12;
+    constexpr double kGrowthFunctionTolerance = 1e-6;
+    refine(problem_, state_, allowed_, gauge_, loss_.scale, kGrowthIterations, threads_, &state_,
+           kGrowthFunctionTolerance);
   }
 
   // Located transponders seen in cycle k. One whose side is still undecided
@@ -986,7 +1092,7 @@ class Grower {
                                located_transponders() >= transponders_at_refine + 2;
       if (grew_enough || (!changed && (located_positions() != positions_at_refine ||
                                        located_transponders() != transponders_at_refine))) {
-        joint_refine(30);
+        growth_refine();
         for (int t = 0; t < p; ++t) {
           anchors_at_check_[t] = side_uncertain_[t] != 0 ? 0 : anchors_at_check_[t];
         }
