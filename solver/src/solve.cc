@@ -230,6 +230,7 @@ struct Attempt {
   Summary summary;
   bool start_exhausted = false;  // no further seed block: stop retrying
   internal::ConsistencyReport consistency;
+  bool consistency_tested = false;  // on this state and these ranges
 };
 
 Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions& options,
@@ -371,6 +372,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
   // geometry too.
   if (check_residuals && summary.termination == TerminationType::kConvergence) {
     result.consistency = residual_consistency(problem, site, options, state, allowed);
+    result.consistency_tested = true;
   }
 
   return result;
@@ -646,8 +648,8 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
 
   if (chosen.summary.termination == TerminationType::kConvergence) {
     check_known_coordinates(problem, site, options, chosen.state);
-    // Once more on what is reported: the joint calibration above moved the geometry.
-    if (test_residual_structure) {
+    // Once more on what is reported if the joint calibration above moved it.
+    if (test_residual_structure && (calibrate || !chosen.consistency_tested)) {
       chosen.consistency =
           residual_consistency(problem, site, options, chosen.state, chosen.allowed);
     }
