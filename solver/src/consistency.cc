@@ -236,23 +236,34 @@ ConsistencyReport check_consistency(const Problem& problem, const State& state,
       }
       return cost;
     };
-    trial.transponder[t] = hold_known(image);
-    constexpr int kRounds = 2;
-    for (int round = 0; round < kRounds; ++round) {
-      trial.transponder[t] =
-          hold_known(fit_point(anchors_from_positions(problem, trial, observations[t]),
-                               trial.transponder[t], loss)
-                         .point);
+    // Both sides get the same re-fit, so the comparison is fair also from a
+    // state that is not quite at its minimum.
+    auto refit_from = [&](const Vec2& start) {
       for (int k : cycles) {
-        const std::vector<Anchor> seen =
-            anchors_from_transponders(problem, trial, cycle_observations[k]);
-        if (seen.size() >= 3) {
-          trial.position[k] = fit_point(seen, trial.position[k], loss).point;
+        trial.position[k] = state.position[k];
+      }
+      trial.transponder[t] = hold_known(start);
+      constexpr int kRounds = 2;
+      for (int round = 0; round < kRounds; ++round) {
+        trial.transponder[t] =
+            hold_known(fit_point(anchors_from_positions(problem, trial, observations[t]),
+                                 trial.transponder[t], loss)
+                           .point);
+        for (int k : cycles) {
+          const std::vector<Anchor> seen =
+              anchors_from_transponders(problem, trial, cycle_observations[k]);
+          if (seen.size() >= 3) {
+            trial.position[k] = fit_point(seen, trial.position[k], loss).point;
+          }
         }
       }
-    }
-    const double distance = (trial.transponder[t] - state.transponder[t]).norm();
-    const double chi2 = 2.0 * (cost_of(trial) - cost_of(state)) / sigma2;
+      return cost_of(trial);
+    };
+    const double own_cost = refit_from(state.transponder[t]);
+    const Vec2 own = trial.transponder[t];
+    const double image_cost = refit_from(image);
+    const double distance = (trial.transponder[t] - own).norm();
+    const double chi2 = 2.0 * (image_cost - own_cost) / sigma2;
     // Decided by the sum alone is not enough: a reconstruction with mirrored
     // transponders bends a straight track by up to a metre until their
     // images cost a little on every range (0.05-0.2 per range, 60-235 in

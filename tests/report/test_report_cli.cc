@@ -59,13 +59,18 @@ TEST_F(ReportCli, WritesTheReportWithTheTable) {
             std::string::npos);
 }
 
+// A survey the solver refuses: the seed site with real-world effects, seed 5,
+// whose range scale lands in a wrong minimum (docs/solver.md; the residuals'
+// runs test refuses it). The straight track served before, but its faster
+// start values now converge with every undecided transponder poor.
 TEST_F(ReportCli, ARefusedSurveyGetsItsReportButNoTable) {
-  const testing::CommandResult sim = testing::run_command(
-      {kLprcal, "simulate", "--kind", "straight", "--seed", "1", "--out", dir_.file("straight")});
+  const testing::CommandResult sim =
+      testing::run_command({kLprcal, "simulate", "--kind", "seed", "--seed", "5", "--effects",
+                            "real", "--out", dir_.file("refused")});
   ASSERT_EQ(sim.exit_code, 0) << sim.err;
   const testing::CommandResult run =
-      testing::run_command({kLprcal, "solve", "--drive", dir_.file("straight/drive.csv"), "--site",
-                            dir_.file("straight/site.toml"), "--out", dir_.file("table.csv"),
+      testing::run_command({kLprcal, "solve", "--drive", dir_.file("refused/drive.csv"), "--site",
+                            dir_.file("refused/site.toml"), "--out", dir_.file("table.csv"),
                             "--report", dir_.file("report.html"), "--quiet"},
                            seconds(120));
   ASSERT_EQ(run.exit_code, 1) << run.out << run.err;
