@@ -148,13 +148,19 @@ ConsistencyReport check_consistency(const Problem& problem, const State& state,
     report.per_transponder.push_back(row);
   }
 
+  // The largest of p such statistics grows as sqrt(2 ln p); the factor is
+  // what the residual test's heavy tails need (largest measured: 3.6 of 20-30
+  // transponders, 5.6 of the port's 604, i.e. 1.5 x sqrt(2 ln p)).
+  const double tested = static_cast<double>(report.per_transponder.size());
+  const double misfit_limit =
+      std::max(options.max_misfit_z, 2.5 * std::sqrt(2.0 * std::log(std::max(tested, 2.0))));
   char detail[200];
   std::vector<int> misfit;
   std::vector<TransponderConsistency> by_misfit = report.per_transponder;
   std::sort(by_misfit.begin(), by_misfit.end(),
             [](const auto& a, const auto& b) { return a.misfit_z > b.misfit_z; });
   for (const TransponderConsistency& row : by_misfit) {
-    if (row.misfit_z > options.max_misfit_z) {
+    if (row.misfit_z > misfit_limit) {
       misfit.push_back(row.transponder);
     }
   }
@@ -162,7 +168,7 @@ ConsistencyReport check_consistency(const Problem& problem, const State& state,
     std::snprintf(detail, sizeof detail,
                   " fit%s the reconstruction %.1f standard errors worse than the other "
                   "transponders (limit %.1f): the geometry is bent around %s",
-                  misfit.size() == 1 ? "s" : "", by_misfit.front().misfit_z, options.max_misfit_z,
+                  misfit.size() == 1 ? "s" : "", by_misfit.front().misfit_z, misfit_limit,
                   misfit.size() == 1 ? "it" : "them");
     report.reason = "transponder" + std::string(misfit.size() == 1 ? " " : "s ") +
                     id_list(problem, misfit, 5) + detail;

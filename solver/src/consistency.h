@@ -20,7 +20,8 @@ struct ConsistencyOptions {
   // geometry leaves a smooth misfit that the ranges follow for many cycles.
   double max_runs_deficit_z = 4.5;
   // A transponder whose used residuals are this many standard errors above
-  // the others' mean square: the geometry bends around it.
+  // the others' mean square: the geometry bends around it. The limit grows
+  // with the number of transponders (2.5 sqrt(2 ln p), 8.9 for 600).
   double max_misfit_z = 6.0;
   // A mirror image this close in chi-square to the reported position is
   // indistinguishable by the ranges (25: five sigma).
