@@ -765,8 +765,8 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
     const internal::JointRefinement refine_jointly = [&](State* state) {
       std::string solver_name;
       const internal::LmResult lm =
-          run_refinement(problem, mirror_options, Objective::kRange, Loss::kCauchy, chosen.allowed,
-                         site.range_sigma_m, state, &solver_name);
+          run_refinement(problem, mirror_options, lprcal::Objective::kRange, lprcal::Loss::kCauchy,
+                         chosen.allowed, site.range_sigma_m, state, &solver_name);
       return lm.termination == TerminationType::kFailure ? kNotGiven : lm.final_cost;
     };
     internal::classify_degenerate_geometry(problem, site, chosen.state, chosen.allowed,
