@@ -212,8 +212,11 @@ TEST_P(StraightHonesty, NoUndecidedTransponderIsOk) {
     }
   }
   EXPECT_GE(undecided, 10);
+  // Ambiguous (with both images) by the status decision, or poor by the
+  // consistency test's second opinion: never surveyed.
   if (survey.summary.usable()) {
-    EXPECT_GE(survey.summary.transponders_poor, undecided);
+    EXPECT_GE(survey.summary.transponders_poor + survey.summary.transponders_ambiguous, undecided)
+        << survey.summary.one_line();
   }
 }
 
