@@ -9,6 +9,7 @@
 // be written, 4 lprcald could not be reached.
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -44,6 +45,7 @@ struct SolveArguments {
   std::string trajectory;
   std::string report;
   std::string previous;
+  std::string prior;  // --prior: an earlier table whose positions enter as priors
   std::string objective = "range";
   std::string loss = "cauchy";
   int threads = 0;
@@ -191,7 +193,28 @@ int run_solve(const SolveArguments& args) {
   }
   std::vector<std::int64_t> cycle_shift;
   const lprcal::Drive drive = lprcal::merge_drives(drives, &cycle_shift);
-  const lprcal::Site site = solve_site(args);
+  lprcal::Site site = solve_site(args);
+  if (!args.prior.empty()) {
+    std::vector<std::string> notes;
+    site.priors = lprcal::read_prior_csv(args.prior, &notes);
+    for (const std::string& note : notes) {
+      std::printf("prior: %s\n", note.c_str());
+    }
+    // A prior names a transponder of this site: one in the site file or ranged by the drive.
+    for (const lprcal::TransponderPrior& prior : site.priors) {
+      const bool ranged =
+          std::any_of(drive.ranges.begin(), drive.ranges.end(),
+                      [&](const lprcal::RangeMeasurement& r) { return r.transponder == prior.id; });
+      if (!ranged) {
+        std::printf("prior: %s:%d: transponder %d is not in the drive: its prior is unused\n",
+                    prior.source.c_str(), prior.source_line, prior.id);
+      }
+    }
+    if (!args.align.empty()) {
+      throw lprcal::InputError("command line", 0, "--align",
+                               "the priors of " + args.prior + " fix the frame already");
+    }
+  }
   if (drives.size() > 1) {
     // Each drive would need an offset of its own (antennas and cables of
     // another day or vehicle); one shared offset would hide that difference.
@@ -397,6 +420,9 @@ int main(int argc, char** argv) {
                     "Also write the calibration report, one HTML file (docs/report.md)");
   solve->add_option("--previous", solve_args.previous,
                     "--report: an earlier table CSV to find moved transponders in");
+  solve->add_option("--prior", solve_args.prior,
+                    "An earlier table CSV: its positions and sigmas hold those transponders "
+                    "(docs/solver.md, Priors)");
   solve
       ->add_option("--objective", solve_args.objective,
                    "range (robust, default) or seed (the paper's F)")

@@ -24,7 +24,7 @@ ActiveSet ActiveSet::from_state(const Problem& problem, const State& state,
       continue;
     }
     for (int c = 0; c < 2; ++c) {
-      active.transponder_free[2 * t + c] = (fix_known && problem.fixed[t][c]) ? 0 : 1;
+      active.transponder_free[2 * t + c] = (fix_known && problem.held(t, c)) ? 0 : 1;
     }
   }
   active.position_active = state.position_active;

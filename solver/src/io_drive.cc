@@ -537,6 +537,59 @@ std::vector<TransponderResult> read_table_csv(const std::string& path) {
   return parse_table_csv(read_file(path), path);
 }
 
+std::vector<TransponderPrior> parse_prior_csv(const std::string& text,
+                                              const std::string& source_name,
+                                              std::vector<std::string>* notes) {
+  // The table's own rules first (columns, statuses, candidates); then, row by
+  // row in the same order, what a prior needs on top: its sigmas.
+  const std::vector<TransponderResult> rows = parse_table_csv(text, source_name);
+  CsvLines lines(text);
+  CsvLine line;
+  lines.next(&line);
+  const CsvHeader header(source_name, line);
+  for (const std::string* name : {&kSigmaX, &kSigmaY, &kStatus}) {
+    header.require(source_name, *name);
+  }
+  std::vector<TransponderPrior> priors;
+  CsvRow row(source_name, header);
+  for (const TransponderResult& t : rows) {
+    lines.next(&line);
+    row.assign(line);
+    if (t.status == TransponderStatus::kAmbiguous || t.status == TransponderStatus::kUnobservable) {
+      if (notes != nullptr) {
+        notes->push_back(source_name + ":" + std::to_string(row.line()) + ": transponder " +
+                         std::to_string(t.id) + " is " + to_string(t.status) +
+                         " there: no prior for it");
+      }
+      continue;
+    }
+    if (std::isnan(t.x_m)) {
+      row.fail(kX, "missing value (a prior needs the position)");
+    }
+    // A sigma of 0 is how the table writes a coordinate its survey held
+    // exactly (a known row, or the known axis of a partly known one): it is
+    // held exactly again, so the earlier frame carries over unchanged.
+    for (const auto& [value, field] :
+         {std::pair{t.sigma_x_m, &kSigmaX}, std::pair{t.sigma_y_m, &kSigmaY}}) {
+      if (std::isnan(value)) {
+        row.fail(*field, "missing value (a prior needs its sigma)");
+      }
+      if (!(value >= 0.0)) {
+        row.fail(*field, "a prior's sigma must be >= 0 m (0: held exactly), got " +
+                             quoted(row.text(*header.index_of(*field))));
+      }
+    }
+    priors.push_back(
+        TransponderPrior{t.id, t.x_m, t.y_m, t.sigma_x_m, t.sigma_y_m, source_name, row.line()});
+  }
+  return priors;
+}
+
+std::vector<TransponderPrior> read_prior_csv(const std::string& path,
+                                             std::vector<std::string>* notes) {
+  return parse_prior_csv(read_file(path), path, notes);
+}
+
 Odometry parse_odometry_csv(const std::string& text, const std::string& source_name) {
   CsvLines lines(text);
   CsvLine line;

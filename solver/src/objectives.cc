@@ -45,7 +45,24 @@ double RangeObjective::cost(const State& state, const ActiveSet& active) const {
       total.add(e * e);
     }
   }
-  return 0.5 * total.total();
+  return 0.5 * (total.total() + prior_cost(problem_, state, active));
+}
+
+// Priors are Gaussian, not robust: a prior the ranges contradict must pull
+// visibly (and be named by the known-coordinate check), not be quietly
+// down-weighted into the loss's tail.
+double prior_cost(const Problem& problem, const State& state, const ActiveSet& active) {
+  double total = 0.0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      if (problem.has_prior(t, c) && active.transponder_free[2 * t + c] != 0) {
+        const double e =
+            problem.prior_weight[t][c] * (state.transponder[t](c) - problem.known[t](c));
+        total += e * e;
+      }
+    }
+  }
+  return total;
 }
 
 void RangeObjective::linearize(const State& state, const ActiveSet& active,
@@ -73,6 +90,15 @@ void RangeObjective::linearize(const State& state, const ActiveSet& active,
       system->tb[o] = -uu;
       system->gt[obs.transponder] += w * e * u;
       system->gb[k] -= w * e * u;
+    }
+  }
+  for (int t = 0; t < problem_.num_transponders(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      if (problem_.has_prior(t, c) && active.transponder_free[2 * t + c] != 0) {
+        const double w2 = problem_.prior_weight[t][c] * problem_.prior_weight[t][c];
+        system->tt[t](c, c) += w2;
+        system->gt[t](c) += w2 * (state.transponder[t](c) - problem_.known[t](c));
+      }
     }
   }
 }

@@ -64,7 +64,12 @@ class Objective {
                          BlockSystem* system) const = 0;
 };
 
-// sum rho((|T - B| - r)^2) / 2 over the used observations; Gauss-Newton with IRLS weights.
+// sum (w (coordinate - prior))^2 over the free coordinates with a prior
+// (Problem::prior_weight), in squared metres of range.
+double prior_cost(const Problem& problem, const State& state, const ActiveSet& active);
+
+// sum rho((|T - B| - r)^2) / 2 over the used observations, plus the priors'
+// squares / 2; Gauss-Newton with IRLS weights.
 class RangeObjective final : public Objective {
  public:
   RangeObjective(const Problem& problem, RobustLoss loss) : problem_(problem), loss_(loss) {}

@@ -101,6 +101,32 @@ Problem build_problem(const Drive& drive, const Site& site) {
     }
     problem.fixed.push_back(fixed);
     problem.known.push_back(known);
+    problem.prior_weight.push_back({0.0, 0.0});
+  }
+  // Priors: a site-file known coordinate stays held exactly (it defines the
+  // frame the site was surveyed in); a prior fills only the axes it leaves free.
+  for (const TransponderPrior& prior : site.priors) {
+    const auto it = transponder_index.find(prior.id);
+    if (it == transponder_index.end()) {
+      continue;  // not in this drive: nothing to re-estimate (docs/solver.md)
+    }
+    const int t = it->second;
+    const double values[2] = {prior.x_m, prior.y_m};
+    const double sigmas[2] = {prior.sigma_x_m, prior.sigma_y_m};
+    for (int c = 0; c < 2; ++c) {
+      if (problem.fixed[t][c]) {
+        continue;
+      }
+      if (!(sigmas[c] >= 0.0) || !std::isfinite(sigmas[c]) || !std::isfinite(values[c])) {
+        throw InputError(prior.source.empty() ? "prior" : prior.source, prior.source_line,
+                         c == 0 ? "sigma_x_m" : "sigma_y_m",
+                         "a prior needs a finite position and a sigma >= 0 m");
+      }
+      problem.fixed[t][c] = true;
+      problem.known[t](c) = values[c];
+      // Sigma 0: held exactly, as the earlier survey held it.
+      problem.prior_weight[t][c] = sigmas[c] > 0.0 ? site.range_sigma_m / sigmas[c] : 0.0;
+    }
   }
   check_frame_is_fixed(problem, site);
 

@@ -29,6 +29,12 @@ struct Problem {
   std::vector<double> height_difference;   // h_i - H
   std::vector<std::array<bool, 2>> fixed;  // known x / y
   std::vector<Vec2> known;                 // values of the known coordinates
+  // Per coordinate: 0 for a site-file known coordinate (held exactly), else
+  // range_sigma / prior_sigma of a prior (Site::priors) on it: the prior is
+  // then the residual weight * (coordinate - known), in metres of range, and
+  // the coordinate is estimated. A prior counts as known for the frame and
+  // the start values, which it fixes as the site file's coordinates would.
+  std::vector<std::array<double, 2>> prior_weight;
   // Cycles, dense index -> cycle number; sorted by cycle.
   std::vector<std::int64_t> cycle_ids;
   std::vector<double> cycle_time;
@@ -44,7 +50,10 @@ struct Problem {
   int num_transponders() const { return static_cast<int>(transponder_ids.size()); }
   int num_cycles() const { return static_cast<int>(cycle_ids.size()); }
   int num_obs() const { return static_cast<int>(obs.size()); }
-  bool fully_known(int t) const { return fixed[t][0] && fixed[t][1]; }
+  bool has_prior(int t, int c) const { return fixed[t][c] && prior_weight[t][c] > 0.0; }
+  // Held exactly: a site-file known coordinate, not a prior.
+  bool held(int t, int c) const { return fixed[t][c] && prior_weight[t][c] == 0.0; }
+  bool fully_known(int t) const { return held(t, 0) && held(t, 1); }
 };
 
 // Unknowns and which of them take part. Inactive entries are not estimated

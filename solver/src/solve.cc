@@ -214,6 +214,83 @@ double unexplained_cycle_share(const Problem& problem, const State& state, doubl
 
 namespace {
 
+// Start values in the frame the priors give: a short drive over a surveyed
+// site may see too few transponders together, from too little of a curve,
+// for the blind start (start_values.h) to grow a reconstruction, but every
+// transponder with a position (prior or known) is an anchor already. Each
+// cycle is placed by the anchors it ranges, then each other transponder by
+// the placed cycles. No alignment is needed: the result is in the frame.
+internal::StartResult start_from_priors(const Problem& problem, const std::vector<char>& allowed,
+                                        double sigma, State* state) {
+  internal::StartResult result;
+  state->resize(problem);
+  const internal::RobustLoss loss{Loss::kCauchy, std::max(3.0 * sigma, 0.05)};
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (problem.fixed[t][0] && problem.fixed[t][1]) {
+      state->transponder[t] = problem.known[t];
+      state->transponder_active[t] = 1;
+    }
+  }
+  std::vector<int> observations;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    observations.clear();
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      if (allowed[o] != 0) {
+        observations.push_back(o);
+      }
+    }
+    const std::vector<internal::Anchor> anchors =
+        internal::anchors_from_transponders(problem, *state, observations);
+    if (anchors.size() < 3) {
+      continue;
+    }
+    const internal::LocatedPoint located = internal::locate_point(anchors, loss);
+    if (located.ok) {
+      state->position[k] = located.best.point;
+      state->position_active[k] = 1;
+      ++result.cycles_located;
+    }
+  }
+  std::vector<std::vector<int>> by_transponder(problem.num_transponders());
+  for (int o = 0; o < problem.num_obs(); ++o) {
+    if (allowed[o] != 0) {
+      by_transponder[problem.obs[o].transponder].push_back(o);
+    }
+  }
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (state->transponder_active[t] != 0) {
+      ++result.transponders_located;
+      continue;
+    }
+    const std::vector<internal::Anchor> anchors =
+        internal::anchors_from_positions(problem, *state, by_transponder[t]);
+    if (anchors.size() < 3) {
+      continue;
+    }
+    const internal::LocatedPoint located = internal::locate_point(anchors, loss);
+    if (located.ok) {
+      state->transponder[t] = located.best.point;
+      state->transponder_active[t] = 1;
+      ++result.transponders_located;
+    }
+  }
+  result.ok = result.cycles_located > 0;
+  result.message = result.ok ? "" : "no cycle ranges three transponders with a prior";
+  // In the frame by construction; the mirror image is not an alternative.
+  result.alignment.rms_m = 0.0;
+  result.alignment.other_mirror_rms_m = 1e300;
+  return result;
+}
+
+bool has_priors(const Problem& problem) {
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (problem.has_prior(t, 0) || problem.has_prior(t, 1)) {
+      return true;
+    }
+  }
+  return false;
+}
+
 // One pass of the pipeline from the start values of `attempt` on.
 struct Attempt {
   State state;
@@ -242,10 +319,13 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
   start_options.range_sigma_m = sigma;
   start_options.threads = options.threads;
   start_options.attempt = attempt;
-  const internal::StartResult start =
+  internal::StartResult start =
       internal::compute_start_values(problem, allowed, start_options, &state, cache);
-  summary.start_seconds = seconds_since(started);
   result.start_exhausted = start.no_further_seed;
+  if (!start.ok && has_priors(problem)) {
+    start = start_from_priors(problem, allowed, sigma, &state);
+  }
+  summary.start_seconds = seconds_since(started);
 
   const double frame_limit = 3.0 * site.tolerance_m;
   // Ambiguous when the other handedness fits the known values about as well as
@@ -503,12 +583,15 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
       if (!problem.fixed[t][axis] || solved.transponder_active[t] == 0) {
         continue;
       }
+      // A prior is freed with its residual: the ranges alone place the coordinate.
       freed.fixed[t][axis] = false;
+      freed.prior_weight[t][axis] = 0.0;
       State state = solved;
       std::string solver_name;
       const internal::LmResult lm = run_refinement(freed, options, Objective::kRange, Loss::kCauchy,
                                                    allowed, sigma, &state, &solver_name);
       freed.fixed[t][axis] = true;
+      freed.prior_weight[t][axis] = problem.prior_weight[t][axis];
       if (lm.termination == TerminationType::kFailure || !state.transponder[t].allFinite()) {
         continue;
       }
@@ -527,12 +610,18 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
   const int id = problem.transponder_ids[worst.t];
   const TransponderSpec* spec = site.find(id);
   const char* axis_name = worst.axis == 0 ? "x" : "y";
+  const bool prior = problem.has_prior(worst.t, worst.axis);
+  const TransponderPrior* prior_row = nullptr;
+  for (const TransponderPrior& p : site.priors) {
+    prior_row = (prior && p.id == id) ? &p : prior_row;
+  }
   char detail[320];
   std::snprintf(detail, sizeof detail,
-                "transponder %d: the ranges put %s at %.3f m, %.3f m from the known %.3f m (limit "
-                "%.3f m): a wrong or moved known coordinate",
+                "transponder %d: the ranges put %s at %.3f m, %.3f m from the %s %.3f m (limit "
+                "%.3f m): a wrong or moved %s",
                 id, axis_name, problem.known[worst.t](worst.axis) + worst.by, worst.by,
-                problem.known[worst.t](worst.axis), limit);
+                prior ? "prior" : "known", problem.known[worst.t](worst.axis), limit,
+                prior ? "transponder since the earlier survey" : "known coordinate");
   std::string message = detail;
   if (moved.size() > 1) {
     message += "; the ranges also disagree with";
@@ -543,6 +632,10 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
       message += detail;
     }
     message += " (one of them is wrong; check each)";
+  }
+  if (prior_row != nullptr) {
+    throw InputError(prior_row->source.empty() ? "prior" : prior_row->source,
+                     prior_row->source_line, std::string(axis_name) + "_m", message);
   }
   throw InputError(site.source.empty() ? "site" : site.source,
                    spec != nullptr ? spec->source_line : 0,
@@ -586,6 +679,14 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
                      invalid.substr(invalid.find(':') + 2));
   }
   if (internal::use_continuous_solver(drive, odometry)) {
+    if (!site.priors.empty()) {
+      // The continuous-time model holds known coordinates its own way
+      // (continuous_trajectory.cc) and has no prior residuals yet.
+      throw InputError(site.priors.front().source.empty() ? "prior" : site.priors.front().source, 0,
+                       "",
+                       "priors (--prior) are taken by the per-cycle solve only; this drive is "
+                       "solved in continuous time (no cycle column, or odometry given)");
+    }
     return internal::solve_continuous(drive, site, odometry, options, progress);
   }
   const auto started = std::chrono::steady_clock::now();

@@ -178,8 +178,22 @@ void fill_results(const Problem& problem, const Site& site, const State& state,
       covariance = *joint_covariance;
     }
   }
-  const int redundancy = total_used - unknowns;
-  const double sigma0_squared = redundancy > 0 ? total_squares / redundancy : sigma * sigma;
+  // Each prior coordinate of an estimated transponder is one more observation.
+  int prior_residuals = 0;
+  double prior_squares = 0.0;
+  for (int t = 0; t < p; ++t) {
+    for (int c = 0; c < 2; ++c) {
+      if (problem.has_prior(t, c) && state.transponder_active[t] != 0) {
+        const double e =
+            problem.prior_weight[t][c] * (state.transponder[t](c) - problem.known[t](c));
+        ++prior_residuals;
+        prior_squares += e * e;
+      }
+    }
+  }
+  const int redundancy = total_used + prior_residuals - unknowns;
+  const double sigma0_squared =
+      redundancy > 0 ? (total_squares + prior_squares) / redundancy : sigma * sigma;
   summary.variance_factor = sigma0_squared / (sigma * sigma);
   // Never claim better than the stated range noise; scale up when the residuals say worse.
   const double variance = sigma * sigma * std::max(1.0, summary.variance_factor);

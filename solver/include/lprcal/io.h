@@ -39,6 +39,15 @@ std::string format_table_csv(const Survey& survey);
 std::vector<TransponderResult> parse_table_csv(const std::string& text,
                                                const std::string& source_name);
 std::vector<TransponderResult> read_table_csv(const std::string& path);
+// The priors of `lprcal solve --prior` from such a table: rows ok, poor or
+// known with both sigmas >= 0 (0: the coordinate was held exactly there and
+// is held exactly again; missing or negative: an InputError naming line and field);
+// ambiguous and unobservable rows are skipped with a line in `notes`.
+std::vector<TransponderPrior> parse_prior_csv(const std::string& text,
+                                              const std::string& source_name,
+                                              std::vector<std::string>* notes);
+std::vector<TransponderPrior> read_prior_csv(const std::string& path,
+                                             std::vector<std::string>* notes);
 std::string format_trajectory_csv(const Survey& survey);
 // calibration.json: Survey::range_calibration (docs/formats.md), one object per estimate.
 std::string format_calibration_json(const Survey& survey);

@@ -15,6 +15,19 @@ struct TransponderSpec {
   int source_line = 0;
 };
 
+// A transponder's position from an earlier survey (lprcal solve --prior):
+// held by residuals (x - x_prior) / sigma_x, (y - y_prior) / sigma_y instead
+// of exactly, so a short drive can add transponders to a surveyed site.
+struct TransponderPrior {
+  int id = 0;
+  double x_m = 0.0;
+  double y_m = 0.0;
+  double sigma_x_m = 0.0;  // >= 0; 0: held exactly (a known coordinate of that survey)
+  double sigma_y_m = 0.0;
+  std::string source;  // the table it came from
+  int source_line = 0;
+};
+
 // How the solver models constant range errors (antenna and cable delays).
 enum class RangeOffsetModel { kNone, kGlobal, kPerTransponder };
 
@@ -29,6 +42,8 @@ struct Site {
   RangeOffsetModel range_offset = RangeOffsetModel::kNone;
   bool range_scale = false;
   std::vector<TransponderSpec> transponders;
+  // Earlier surveys' positions (docs/solver.md, "Priors"); empty unless --prior.
+  std::vector<TransponderPrior> priors;
 
   const TransponderSpec* find(int id) const {
     for (const auto& t : transponders) {

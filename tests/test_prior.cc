@@ -1,0 +1,296 @@
+// Priors (`lprcal solve --prior T.csv`): an earlier table holds its
+// transponders by their sigmas, so a short drive adds a new transponder to a
+// surveyed site. Input rules of the prior table, the solve with priors, and a
+// prior the ranges contradict.
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "lprcal/error.h"
+#include "lprcal/io.h"
+#include "lprcal/simulate.h"
+#include "lprcal/solve.h"
+
+namespace lprcal {
+namespace {
+
+constexpr const char* kHeader =
+    "transponder,x_m,y_m,z_m,sigma_x_m,sigma_y_m,error_radius95_m,ranges_used,ranges_rejected,"
+    "rms_residual_m,status,x_alt_m,y_alt_m\n";
+
+InputError prior_error(const std::string& text) {
+  std::vector<std::string> notes;
+  try {
+    parse_prior_csv(text, "old.csv", &notes);
+  } catch (const InputError& e) {
+    return e;
+  }
+  ADD_FAILURE() << "no error for:\n" << text;
+  return InputError("", 0, "", "");
+}
+
+TEST(PriorTable, TakesUsableRowsAndSkipsAmbiguousAndUnobservableWithANote) {
+  const std::string text = std::string(kHeader) +
+                           "1,10.0,20.0,5.0,0.004,0.005,0.01,100,0,0.03,ok,,\n"
+                           "2,11.0,21.0,5.0,0.030,0.040,0.2,50,1,0.03,poor,,\n"
+                           "3,12.0,22.0,5.0,0.01,0.01,0.05,40,0,0.03,ambiguous,12.5,23.0\n"
+                           "4,,,5.0,,,,3,0,,unobservable,,\n"
+                           "5,1.0,2.0,5.0,0.0000,0.0000,0.0000,90,0,0.03,known,,\n";
+  std::vector<std::string> notes;
+  const std::vector<TransponderPrior> priors = parse_prior_csv(text, "old.csv", &notes);
+  ASSERT_EQ(priors.size(), 3U);
+  // A known row: sigma 0, held exactly again.
+  EXPECT_EQ(priors[2].id, 5);
+  EXPECT_DOUBLE_EQ(priors[2].sigma_x_m, 0.0);
+  EXPECT_EQ(priors[0].id, 1);
+  EXPECT_DOUBLE_EQ(priors[0].x_m, 10.0);
+  EXPECT_DOUBLE_EQ(priors[0].sigma_y_m, 0.005);
+  EXPECT_EQ(priors[0].source, "old.csv");
+  EXPECT_EQ(priors[0].source_line, 2);
+  EXPECT_EQ(priors[1].id, 2);
+  EXPECT_EQ(priors[1].source_line, 3);
+  ASSERT_EQ(notes.size(), 2U);
+  EXPECT_NE(notes[0].find("old.csv:4: transponder 3 is ambiguous"), std::string::npos) << notes[0];
+  EXPECT_NE(notes[1].find("old.csv:5: transponder 4 is unobservable"), std::string::npos)
+      << notes[1];
+}
+
+TEST(PriorTable, RefusesMissingOrNonPositiveSigmasNamingLineAndField) {
+  InputError missing =
+      prior_error(std::string(kHeader) + "1,10.0,20.0,5.0,0.004,0.005,0.01,100,0,0.03,ok,,\n" +
+                  "2,11.0,21.0,5.0,0.004,,0.01,100,0,0.03,ok,,\n");
+  EXPECT_EQ(missing.file(), "old.csv");
+  EXPECT_EQ(missing.line(), 3);
+  EXPECT_EQ(missing.field(), "sigma_y_m");
+  InputError negative =
+      prior_error(std::string(kHeader) + "1,10.0,20.0,5.0,-0.004,0.005,0.01,100,0,0.03,ok,,\n");
+  EXPECT_EQ(negative.line(), 2);
+  EXPECT_EQ(negative.field(), "sigma_x_m");
+  InputError empty_x =
+      prior_error(std::string(kHeader) + "1,,,5.0,0.004,0.005,0.01,100,0,0.03,ok,,\n");
+  EXPECT_EQ(empty_x.field(), "x_m");
+  // Without sigma columns a table cannot give priors.
+  InputError no_sigmas = prior_error("transponder,x_m,y_m,status\n1,10.0,20.0,ok\n");
+  EXPECT_EQ(no_sigmas.line(), 1);
+  EXPECT_NE(std::string(no_sigmas.what()).find("sigma_x_m"), std::string::npos) << no_sigmas.what();
+}
+
+// The survey of a site, and a short drive later.
+struct Scenario {
+  Simulation simulation;
+  int new_id = 0;
+  std::map<int, TruePosition> truth;
+  Survey first;       // the site without the new transponder
+  Drive short_drive;  // a stretch of the drive, the new transponder included
+  Site short_site;    // no known coordinates: the priors fix the frame
+  std::set<int> short_ids;
+};
+
+const Scenario& scenario() {
+  static const Scenario built = [] {
+    Scenario s;
+    SimulationOptions options;
+    options.kind = SiteKind::kHall;
+    options.seed = 3;
+    s.simulation = simulate(options);
+    for (const TruePosition& p : s.simulation.truth) {
+      s.truth[static_cast<int>(p.key)] = p;
+    }
+    // The new transponder: the highest id without known coordinates.
+    for (const auto& [id, p] : s.truth) {
+      const TransponderSpec* spec = s.simulation.site.find(id);
+      if (spec == nullptr || (!spec->x_m && !spec->y_m)) {
+        s.new_id = id;
+      }
+    }
+    Drive without = s.simulation.drive;
+    std::erase_if(without.ranges,
+                  [&](const RangeMeasurement& r) { return r.transponder == s.new_id; });
+    Site first_site = s.simulation.site;
+    std::erase_if(first_site.transponders,
+                  [&](const TransponderSpec& t) { return t.id == s.new_id; });
+    s.first = solve(without, first_site, SolveOptions{});
+
+    // A tenth of the drive, centred where the new transponder answers most.
+    std::vector<std::int64_t> cycles;
+    std::int64_t last_cycle = 0;
+    for (const RangeMeasurement& r : s.simulation.drive.ranges) {
+      if (r.transponder == s.new_id) {
+        cycles.push_back(r.cycle);
+      }
+      last_cycle = std::max(last_cycle, r.cycle);
+    }
+    std::nth_element(cycles.begin(), cycles.begin() + cycles.size() / 2, cycles.end());
+    const std::int64_t centre = cycles[cycles.size() / 2];
+    const std::int64_t half = last_cycle / 20;
+    s.short_drive = s.simulation.drive;
+    s.short_drive.source = "short.csv";
+    std::erase_if(s.short_drive.ranges, [&](const RangeMeasurement& r) {
+      return r.cycle < centre - half || r.cycle > centre + half;
+    });
+    for (const RangeMeasurement& r : s.short_drive.ranges) {
+      s.short_ids.insert(r.transponder);
+    }
+    s.short_site = s.simulation.site;
+    s.short_site.source = "short.toml";
+    std::erase_if(s.short_site.transponders,
+                  [&](const TransponderSpec& t) { return s.short_ids.count(t.id) == 0; });
+    for (TransponderSpec& t : s.short_site.transponders) {
+      t.x_m.reset();
+      t.y_m.reset();
+    }
+    return s;
+  }();
+  return built;
+}
+
+std::vector<TransponderPrior> priors_of(const Survey& survey) {
+  std::vector<std::string> notes;
+  return parse_prior_csv(format_table_csv(survey), "first.csv", &notes);
+}
+
+const TransponderResult* row_of(const Survey& survey, int id) {
+  for (const TransponderResult& row : survey.transponders) {
+    if (row.id == id) {
+      return &row;
+    }
+  }
+  return nullptr;
+}
+
+TEST(PriorSolve, ShortDriveLocatesTheNewTransponderAndKeepsTheOldOnesByTheirPriors) {
+  const Scenario& s = scenario();
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  ASSERT_EQ(row_of(s.first, s.new_id), nullptr);
+  ASSERT_EQ(s.short_ids.count(s.new_id), 1U);
+  ASSERT_LT(s.short_ids.size(), s.truth.size()) << "the short drive must leave some out";
+
+  // Without priors the short site has no frame at all.
+  EXPECT_THROW(solve(s.short_drive, s.short_site, SolveOptions{}), InputError);
+
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  const Survey survey = solve(s.short_drive, site, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+
+  const TransponderResult* added = row_of(survey, s.new_id);
+  ASSERT_NE(added, nullptr);
+  const TruePosition& truth = s.truth.at(s.new_id);
+  const double error = std::hypot(added->x_m - truth.x_m, added->y_m - truth.y_m);
+  std::printf(
+      "short drive: %zu ranges, %d cycles, %zu transponders; new transponder %d: error "
+      "%.4f m, radius95 %.4f m, status %s; variance factor %.2f\n",
+      s.short_drive.ranges.size(), survey.summary.cycles_total, s.short_ids.size(), s.new_id, error,
+      added->error_radius95_m, to_string(added->status), survey.summary.variance_factor);
+  EXPECT_EQ(added->status, TransponderStatus::kOk);
+  EXPECT_LE(error, site.tolerance_m);
+
+  int old = 0;
+  for (const TransponderPrior& prior : site.priors) {
+    const TransponderResult* row = row_of(survey, prior.id);
+    // Rows with a sigma 0 were held exactly and are held again: nothing to compare.
+    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
+        !(prior.sigma_y_m > 0.0)) {
+      continue;
+    }
+    ++old;
+    // Consistent with its prior: within 4 sigma of the prior's own uncertainty...
+    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
+    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
+    // ...and at least as certain as the prior alone (the covariance has the
+    // prior term in it), up to the solve's inflation by the residuals.
+    const double inflation = std::sqrt(std::max(1.0, survey.summary.variance_factor));
+    EXPECT_LE(row->sigma_x_m, prior.sigma_x_m * inflation * 1.0001) << prior.id;
+    EXPECT_LE(row->sigma_y_m, prior.sigma_y_m * inflation * 1.0001) << prior.id;
+    EXPECT_GT(row->sigma_x_m, 0.0) << prior.id;
+  }
+  EXPECT_GE(old, 3);
+}
+
+TEST(PriorSolve, AssumedPriorSigmasSetTheReportedUncertainty) {
+  // The same solve with all prior sigmas ten times larger: the old
+  // transponders' sigmas must grow, so the prior is really in the covariance.
+  const Scenario& s = scenario();
+  Site tight = s.short_site;
+  tight.priors = priors_of(s.first);
+  Site loose = tight;
+  for (TransponderPrior& prior : loose.priors) {
+    prior.sigma_x_m *= 10.0;
+    prior.sigma_y_m *= 10.0;
+  }
+  const Survey a = solve(s.short_drive, tight, SolveOptions{});
+  const Survey b = solve(s.short_drive, loose, SolveOptions{});
+  ASSERT_TRUE(a.summary.usable());
+  ASSERT_TRUE(b.summary.usable());
+  const TransponderResult* new_tight = row_of(a, s.new_id);
+  const TransponderResult* new_loose = row_of(b, s.new_id);
+  ASSERT_NE(new_tight, nullptr);
+  ASSERT_NE(new_loose, nullptr);
+  EXPECT_GT(new_loose->error_radius95_m, new_tight->error_radius95_m);
+  int compared = 0;
+  for (const TransponderPrior& prior : tight.priors) {
+    const TransponderResult* old_tight = row_of(a, prior.id);
+    const TransponderResult* old_loose = row_of(b, prior.id);
+    if (old_tight == nullptr || old_loose == nullptr || !(prior.sigma_x_m > 0.0) ||
+        old_tight->status != TransponderStatus::kOk) {
+      continue;
+    }
+    ++compared;
+    EXPECT_GT(old_loose->sigma_x_m, 1.5 * old_tight->sigma_x_m) << prior.id;
+  }
+  EXPECT_GE(compared, 3);
+  std::printf("new transponder radius95: %.4f m with the table's sigmas, %.4f m with ten times\n",
+              new_tight->error_radius95_m, new_loose->error_radius95_m);
+}
+
+TEST(PriorSolve, APriorFarOffTheRangesIsNamed) {
+  const Scenario& s = scenario();
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  // Move one old transponder's prior by 1 m, one the short drive sees.
+  TransponderPrior* moved = nullptr;
+  for (TransponderPrior& prior : site.priors) {
+    if (s.short_ids.count(prior.id) != 0 && prior.sigma_x_m > 0.0 && prior.sigma_y_m > 0.0) {
+      moved = &prior;
+    }
+  }
+  ASSERT_NE(moved, nullptr);
+  moved->x_m += 1.0;
+  try {
+    solve(s.short_drive, site, SolveOptions{});
+    FAIL() << "a prior 1 m off the ranges was absorbed";
+  } catch (const InputError& e) {
+    std::printf("%s\n", e.what());
+    EXPECT_EQ(e.file(), "first.csv");
+    EXPECT_EQ(e.line(), moved->source_line);
+    EXPECT_EQ(e.field(), "x_m");
+    EXPECT_NE(std::string(e.what()).find("prior"), std::string::npos) << e.what();
+  }
+}
+
+TEST(PriorSolve, TheContinuousTimeSolveRefusesPriors) {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 3;
+  options.asynchronous = true;
+  const Simulation simulation = simulate(options);
+  Site site = simulation.site;
+  site.priors.push_back(TransponderPrior{simulation.site.transponders.front().id, 0.0, 0.0, 0.01,
+                                         0.01, "first.csv", 2});
+  try {
+    solve(simulation.drive, site, SolveOptions{});
+    FAIL() << "priors taken by the continuous-time solve";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), "first.csv");
+    EXPECT_NE(std::string(e.what()).find("continuous time"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace lprcal
