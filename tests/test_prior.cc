@@ -4,11 +4,17 @@
 // prior the ranges contradict.
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <map>
 #include <set>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -274,6 +280,20 @@ TEST(PriorSolve, APriorFarOffTheRangesIsNamed) {
   }
 }
 
+TEST(PriorSolve, ARangeCalibrationRefusesPriors) {
+  const Scenario& s = scenario();
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  site.range_offset = RangeOffsetModel::kGlobal;
+  try {
+    solve(s.short_drive, site, SolveOptions{});
+    FAIL() << "priors taken with a range offset to estimate";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), "short.toml");
+    EXPECT_EQ(e.field(), "calibration");
+  }
+}
+
 TEST(PriorSolve, TheContinuousTimeSolveRefusesPriors) {
   SimulationOptions options;
   options.kind = SiteKind::kHall;
@@ -290,6 +310,82 @@ TEST(PriorSolve, TheContinuousTimeSolveRefusesPriors) {
     EXPECT_EQ(e.file(), "first.csv");
     EXPECT_NE(std::string(e.what()).find("continuous time"), std::string::npos) << e.what();
   }
+}
+
+std::string read_text(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+void write_text(const std::filesystem::path& path, const std::string& text) {
+  std::ofstream out(path, std::ios::trunc);
+  out << text;
+}
+
+// `lprcal solve --prior` end to end; returns the exit status.
+int run_solve(const std::filesystem::path& dir, const std::string& prior) {
+  const std::string command = std::string(LPRCAL_BIN_DIR "/lprcal") + " solve --quiet --drive " +
+                              (dir / "short.csv").string() + " --site " +
+                              (dir / "short.toml").string() + " --out " +
+                              (dir / "table.csv").string() + " --prior " + prior + " >" +
+                              (dir / "out.txt").string() + " 2>" + (dir / "err.txt").string();
+  const int status = std::system(command.c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+TEST(PriorCli, SolvesWithAPriorTableAndRefusesABadOneNamingItsLine) {
+  const Scenario& s = scenario();
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / ("lprcal_prior_" + std::to_string(::getpid()));
+  std::filesystem::create_directories(dir);
+  write_text(dir / "short.csv", format_drive_csv(s.short_drive));
+  write_text(dir / "short.toml", format_site_toml(s.short_site));
+  const std::string table = format_table_csv(s.first);
+  write_text(dir / "first.csv", table);
+
+  ASSERT_EQ(run_solve(dir, (dir / "first.csv").string()), 0) << read_text(dir / "err.txt");
+  const std::vector<TransponderResult> rows = read_table_csv((dir / "table.csv").string());
+  bool found = false;
+  for (const TransponderResult& row : rows) {
+    if (row.id == s.new_id) {
+      found = true;
+      EXPECT_EQ(row.status, TransponderStatus::kOk);
+      const TruePosition& truth = s.truth.at(s.new_id);
+      EXPECT_LE(std::hypot(row.x_m - truth.x_m, row.y_m - truth.y_m), s.short_site.tolerance_m);
+    }
+  }
+  EXPECT_TRUE(found);
+  // The old transponders the short drive did not range are said to be unused.
+  EXPECT_NE(read_text(dir / "out.txt").find("is not in the drive: its prior is unused"),
+            std::string::npos)
+      << read_text(dir / "out.txt");
+
+  // A negative sigma_x_m (the fifth field) on the first row that has one > 0.
+  std::istringstream lines(table);
+  std::string line;
+  std::string bad;
+  int bad_line = 0;
+  for (int n = 1; std::getline(lines, line); ++n) {
+    std::size_t sigma_x = 0;
+    for (int comma = 0; comma < 4; ++comma) {
+      sigma_x = line.find(',', sigma_x) + 1;
+    }
+    if (n > 1 && bad_line == 0 && std::atof(line.c_str() + sigma_x) > 0.0) {
+      line.insert(sigma_x, "-");
+      bad_line = n;
+    }
+    bad += line + "\n";
+  }
+  ASSERT_GT(bad_line, 0);
+  write_text(dir / "bad.csv", bad);
+  EXPECT_EQ(run_solve(dir, (dir / "bad.csv").string()), 2);
+  const std::string err = read_text(dir / "err.txt");
+  EXPECT_NE(err.find("bad.csv:" + std::to_string(bad_line) + ": field 'sigma_x_m'"),
+            std::string::npos)
+      << err;
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -689,6 +689,13 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
     }
     return internal::solve_continuous(drive, site, odometry, options, progress);
   }
+  if (!site.priors.empty() && (site.range_offset != RangeOffsetModel::kNone || site.range_scale)) {
+    // The joint calibration estimate (range_calibration.cc) would hold the
+    // priors exactly and its covariance would leave them out.
+    throw InputError(site.source.empty() ? "site" : site.source, 0, "calibration",
+                     "priors (--prior) are not combined with a range offset or scale estimate "
+                     "yet: set range_offset = \"none\" and range_scale = false");
+  }
   const auto started = std::chrono::steady_clock::now();
   // Before any geometry: multipath far above each transponder's range series,
   // and ranges polled during a cycle moved along it to the cycle's instant.
