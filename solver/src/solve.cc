@@ -334,12 +334,14 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
   internal::StartResult start =
       internal::compute_start_values(problem, allowed, start_options, &state, cache);
   result.start_exhausted = start.no_further_seed;
-  if (!start.ok && has_priors(problem)) {
+  const double frame_limit = 3.0 * site.tolerance_m;
+  // A blind start that failed, or that grew a reconstruction the priors do
+  // not fit (a short drive can), gives way to the start in the priors' frame.
+  if (has_priors(problem) && (!start.ok || start.alignment.rms_m > frame_limit)) {
     start = start_from_priors(problem, allowed, sigma, &state);
   }
   summary.start_seconds = seconds_since(started);
 
-  const double frame_limit = 3.0 * site.tolerance_m;
   // Ambiguous when the other handedness fits the known values about as well as
   // the chosen one, relative to how well the start values fit at all.
   if (start.ok && start.alignment.rms_m <= frame_limit &&
