@@ -18,6 +18,7 @@
 #include "lprcal/simulate.h"
 #include "lprcal/solve.h"
 #include "problem.h"
+#include "support/test_support.h"
 
 namespace lprcal {
 namespace {
@@ -122,16 +123,8 @@ TEST(StraightTrackKnownCoordinate, OneMetreOffIsNamed) {
   options.kind = SiteKind::kStraight;
   options.seed = 2;
   Simulation simulation = simulate(options);
-  simulation.site.source = "site.toml";
-  TransponderSpec* moved = nullptr;
-  for (TransponderSpec& spec : simulation.site.transponders) {
-    if (spec.x_m && spec.y_m) {
-      moved = &spec;
-    }
-  }
+  const TransponderSpec* moved = testing::move_known_x(&simulation, 1.0, 21);
   ASSERT_NE(moved, nullptr);
-  moved->source_line = 21;
-  *moved->x_m += 1.0;
   try {
     const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
     FAIL() << "a 1 m wrong known coordinate was absorbed: " << survey.summary.one_line();

@@ -247,16 +247,8 @@ TEST(WrongKnownCoordinate, OneMetreOffIsNamed) {
   options.kind = SiteKind::kSeed;
   options.seed = 3;
   Simulation simulation = simulate(options);
-  simulation.site.source = "site.toml";
-  TransponderSpec* moved = nullptr;
-  for (TransponderSpec& spec : simulation.site.transponders) {
-    if (spec.x_m && spec.y_m) {
-      moved = &spec;
-    }
-  }
+  const TransponderSpec* moved = testing::move_known_x(&simulation, 1.0, 17);
   ASSERT_NE(moved, nullptr);
-  moved->source_line = 17;
-  *moved->x_m += 1.0;
   // The site as given is consistent: it solves.
   Simulation right = simulate(options);
   ASSERT_TRUE(solve(right.drive, right.site, SolveOptions{}).summary.usable());

@@ -146,4 +146,19 @@ SurveyErrors survey_errors(const Survey& survey, const Simulation& simulation) {
   return errors;
 }
 
+TransponderSpec* move_known_x(Simulation* simulation, double metres, int line) {
+  simulation->site.source = "site.toml";
+  TransponderSpec* moved = nullptr;
+  for (TransponderSpec& spec : simulation->site.transponders) {
+    if (spec.x_m && spec.y_m) {
+      moved = &spec;
+    }
+  }
+  if (moved != nullptr) {
+    moved->source_line = line;
+    *moved->x_m += metres;
+  }
+  return moved;
+}
+
 }  // namespace lprcal::testing

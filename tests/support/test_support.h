@@ -42,4 +42,9 @@ struct SurveyErrors {
 };
 SurveyErrors survey_errors(const Survey& survey, const Simulation& simulation);
 
+// A typo in the site file: the last fully known transponder's x moved by
+// `metres`, its entry said to be on line `line` of "site.toml". Returns it,
+// or nullptr if the site knows no transponder fully.
+TransponderSpec* move_known_x(Simulation* simulation, double metres, int line);
+
 }  // namespace lprcal::testing
