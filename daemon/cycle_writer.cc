@@ -42,7 +42,6 @@ void CycleWriter::hand_over(std::vector<CycleRecord> cycles, std::uint64_t misse
       pending_.push_back(std::move(cycle));
     }
     missed_pending_ += missed_cycles;
-    status_.pending_cycles = pending_.size();
     ++passes_requested_;
   }
   work_.notify_one();
@@ -60,13 +59,14 @@ void CycleWriter::discard() {
   const std::lock_guard<std::mutex> lock(mutex_);
   pending_.clear();
   missed_pending_ = 0;
-  status_.pending_cycles = 0;
   ++generation_;
 }
 
 CycleWriter::Status CycleWriter::status() const {
   const std::lock_guard<std::mutex> lock(mutex_);
-  return status_;
+  Status status = status_;
+  status.pending_cycles = pending_.size();
+  return status;
 }
 
 void CycleWriter::run() {
@@ -118,7 +118,6 @@ void CycleWriter::commit_all(std::unique_lock<std::mutex>& lock) {
       pending_.erase(pending_.begin(), pending_.begin() + static_cast<std::ptrdiff_t>(n));
       missed_pending_ -= missed;
     }
-    status_.pending_cycles = pending_.size();
     status_.committed_cycles += n;
     ++status_.transactions;
     status_.store_error.clear();

@@ -71,7 +71,7 @@ class CycleWriter {
   std::uint64_t generation_ = 0;  // counts discard(): a transaction in flight then is not erased
   std::uint64_t passes_requested_ = 0;
   std::uint64_t passes_done_ = 0;
-  Status status_;
+  Status status_;  // its pending_cycles is pending_.size(), filled in by status()
   bool stopping_ = false;
   std::thread thread_;
 };
