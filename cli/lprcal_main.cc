@@ -126,6 +126,8 @@ lprcal::Site solve_site(const SolveArguments& args) {
     site.range_offset = lprcal::RangeOffsetModel::kGlobal;
   } else if (args.range_offset == "per_transponder") {
     site.range_offset = lprcal::RangeOffsetModel::kPerTransponder;
+  } else if (args.range_offset == "per_drive") {
+    site.range_offset = lprcal::RangeOffsetModel::kPerDrive;
   } else if (args.range_offset == "none") {
     site.range_offset = lprcal::RangeOffsetModel::kNone;
   }
@@ -216,12 +218,13 @@ int run_solve(const SolveArguments& args) {
     }
   }
   if (drives.size() > 1) {
-    // Each drive would need an offset of its own (antennas and cables of
-    // another day or vehicle); one shared offset would hide that difference.
-    if (site.range_offset != lprcal::RangeOffsetModel::kNone) {
-      throw lprcal::InputError(args.site, 0, "calibration.range_offset",
-                               "a range offset per drive is not estimated yet with several "
-                               "--drive: solve each drive alone, or set range_offset = \"none\"");
+    // Another day's or vehicle's antenna and cables have their own delay: a
+    // shared offset is what was asked for, but said, since it hides that.
+    if (site.range_offset == lprcal::RangeOffsetModel::kGlobal) {
+      std::printf(
+          "drives: one range offset for all %zu drives (range_offset = \"per_drive\" "
+          "estimates one for each)\n",
+          drives.size());
     }
     if (!args.odometry.empty()) {
       throw lprcal::InputError("command line", 0, "--odometry",
@@ -462,8 +465,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"rigid", "helmert"}));
   solve
       ->add_option("--range-offset", solve_args.range_offset,
-                   "Estimate a range offset: none, global or per_transponder")
-      ->check(CLI::IsMember({"none", "global", "per_transponder"}));
+                   "Estimate a range offset: none, global, per_transponder or per_drive")
+      ->check(CLI::IsMember({"none", "global", "per_transponder", "per_drive"}));
   solve->add_flag("--range-scale", solve_args.range_scale, "Estimate one range scale factor");
 
   SimulateArguments sim_args;

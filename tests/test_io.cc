@@ -597,18 +597,25 @@ TEST(IoSiteToml, ReadsTheCalibrationTable) {
       kMinimalSite + "[calibration]\nrange_offset = \"per_transponder\"\n", "s.toml");
   EXPECT_EQ(each.range_offset, RangeOffsetModel::kPerTransponder);
   EXPECT_FALSE(each.range_scale);
+  const Site per_drive =
+      parse_site_toml(kMinimalSite + "[calibration]\nrange_offset = \"per_drive\"\n", "s.toml");
+  EXPECT_EQ(per_drive.range_offset, RangeOffsetModel::kPerDrive);
   // The writer keeps what the reader read.
   const Site again = parse_site_toml(format_site_toml(global), "again.toml");
   EXPECT_EQ(again.range_offset, RangeOffsetModel::kGlobal);
   EXPECT_TRUE(again.range_scale);
+  EXPECT_EQ(parse_site_toml(format_site_toml(per_drive), "again.toml").range_offset,
+            RangeOffsetModel::kPerDrive);
+  EXPECT_EQ(parse_site_toml(format_site_toml(each), "again.toml").range_offset,
+            RangeOffsetModel::kPerTransponder);
 }
 
 TEST(IoSiteToml, RefusesAnUnknownRangeOffsetModel) {
   EXPECT_INPUT_ERROR(
       parse_site_toml(kMinimalSite + "[calibration]\nrange_offset = \"per-unit\"\n", "s.toml"),
       "s.toml", 6, "calibration.range_offset",
-      "s.toml:6: field 'calibration.range_offset': expected \"none\", \"global\" or "
-      "\"per_transponder\", got \"per-unit\"");
+      "s.toml:6: field 'calibration.range_offset': expected \"none\", \"global\", "
+      "\"per_transponder\" or \"per_drive\", got \"per-unit\"");
 }
 
 TEST(IoSiteToml, ChecksTheKeysOfTheCalibrationTable) {

@@ -20,6 +20,8 @@
 #include "lprcal/io.h"
 #include "lprcal/simulate.h"
 #include "lprcal/solve.h"
+#include "lprcal/trajectory.h"
+#include "support/test_support.h"
 
 namespace lprcal {
 namespace {
@@ -92,6 +94,93 @@ TEST(SeveralDrives, CyclesAndTimesAreKeptApart) {
   }
 }
 
+const RangeCalibrationResult* offset_of(const Survey& survey, const std::string& scope) {
+  for (const RangeCalibrationResult& r : survey.range_calibration) {
+    if (r.name == "range offset" && r.scope == scope) {
+      return &r;
+    }
+  }
+  return nullptr;
+}
+
+// Two days with different antenna cables: the hall drive with a 0.2 m offset,
+// its second day's ranges 0.15 m longer still. range_offset = "per_drive"
+// finds each day's offset within 3 sigma; one shared offset cannot: its
+// compromise is refused as inconsistent, or at least less accurate.
+TEST(SeveralDrives, EachDriveHasItsOwnOffsetWhereAsked) {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 1;
+  options.range_offset_m = 0.2;
+  const Simulation simulation = simulate(options);
+  Drive first;
+  Drive second;
+  split(simulation.drive, &first, &second);
+  for (RangeMeasurement& r : second.ranges) {
+    r.range_m += 0.15;
+  }
+  const Drive merged = merge_drives({first, second});
+  ASSERT_EQ(merged.parts.size(), 2U);
+  EXPECT_EQ(merged.parts[1].source, "day2.csv");
+  EXPECT_EQ(merged.parts[1].first_cycle, merged.parts[0].last_cycle + 1);
+
+  Site site = simulation.site;
+  site.range_offset = RangeOffsetModel::kPerDrive;
+  const Survey each = solve(merged, site, SolveOptions{});
+  ASSERT_TRUE(each.summary.usable()) << each.summary.one_line();
+  ASSERT_EQ(each.range_calibration.size(), 2U);
+  const RangeCalibrationResult* day1 = offset_of(each, "drive day1.csv");
+  const RangeCalibrationResult* day2 = offset_of(each, "drive day2.csv");
+  ASSERT_NE(day1, nullptr);
+  ASSERT_NE(day2, nullptr);
+  EXPECT_GT(day1->sigma, 0.0);
+  EXPECT_GT(day2->sigma, 0.0);
+  EXPECT_LE(std::abs(day1->value - 0.2), 3.0 * day1->sigma) << day1->value << " +- " << day1->sigma;
+  EXPECT_LE(std::abs(day2->value - 0.35), 3.0 * day2->sigma)
+      << day2->value << " +- " << day2->sigma;
+  EXPECT_NE(each.summary.one_line().find("drive day2.csv"), std::string::npos)
+      << each.summary.one_line();
+  const testing::SurveyErrors each_errors = testing::survey_errors(each, simulation);
+  EXPECT_EQ(each_errors.missing, 0);
+  EXPECT_LE(each_errors.max_m, 0.03);
+
+  site.range_offset = RangeOffsetModel::kGlobal;
+  const Survey shared = solve(merged, site, SolveOptions{});
+  std::printf("[per drive] %s\n[shared] %s\n", each.summary.one_line().c_str(),
+              shared.summary.one_line().c_str());
+  if (shared.summary.usable()) {
+    ASSERT_EQ(shared.range_calibration.size(), 1U);
+    const RangeCalibrationResult& one = shared.range_calibration[0];
+    EXPECT_EQ(one.scope, "all transponders");
+    EXPECT_GT(std::min(std::abs(one.value - 0.2), std::abs(one.value - 0.35)), 3.0 * one.sigma);
+    const testing::SurveyErrors shared_errors = testing::survey_errors(shared, simulation);
+    std::printf("rms: per drive %.4f m, shared %.4f m\n", each_errors.rms_m, shared_errors.rms_m);
+    EXPECT_LT(each_errors.rms_m, shared_errors.rms_m);
+  }
+}
+
+// A single drive's own offset is the global one.
+TEST(SeveralDrives, OneDrivesOwnOffsetIsTheGlobalOne) {
+  SimulationOptions options;
+  options.kind = SiteKind::kSeed;
+  options.seed = 1;
+  options.range_offset_m = 0.2;
+  const Simulation simulation = simulate(options);
+  ASSERT_TRUE(simulation.drive.parts.empty());
+  Site site = simulation.site;
+  site.range_offset = RangeOffsetModel::kGlobal;
+  const Survey global = solve(simulation.drive, site, SolveOptions{});
+  site.range_offset = RangeOffsetModel::kPerDrive;
+  const Survey own = solve(simulation.drive, site, SolveOptions{});
+  ASSERT_TRUE(global.summary.usable()) << global.summary.one_line();
+  ASSERT_TRUE(own.summary.usable()) << own.summary.one_line();
+  ASSERT_EQ(own.range_calibration.size(), 1U);
+  ASSERT_EQ(global.range_calibration.size(), 1U);
+  EXPECT_EQ(own.range_calibration[0].scope, "all transponders");
+  EXPECT_DOUBLE_EQ(own.range_calibration[0].value, global.range_calibration[0].value);
+  EXPECT_DOUBLE_EQ(own.range_calibration[0].sigma, global.range_calibration[0].sigma);
+}
+
 TEST(SeveralDrives, AnAsynchronousDriveIsSolvedAlone) {
   Drive cycles;
   cycles.source = "cycles.csv";
@@ -110,6 +199,29 @@ TEST(SeveralDrives, AnAsynchronousDriveIsSolvedAlone) {
   // Alone it stays as it was.
   EXPECT_FALSE(merge_drives({asynchronous}).has_cycle);
   EXPECT_EQ(merge_drives({asynchronous}).source, "async.csv");
+}
+
+// Odometry would make solve() join the merged drives into one continuous
+// path across the gap between them: refused by name, whoever calls it.
+TEST(SeveralDrives, OdometryWithSeveralDrivesIsRefusedBySolve) {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 1;
+  const Simulation simulation = simulate(options);
+  Drive first;
+  Drive second;
+  split(simulation.drive, &first, &second);
+  const Drive merged = merge_drives({first, second});
+  Odometry odometry;
+  odometry.source = "odometry.csv";
+  odometry.steps.push_back({.time_s = 1.0, .distance_m = 0.5, .heading_change_rad = 0.0});
+  try {
+    solve(merged, simulation.site, &odometry, SolveOptions{}, {});
+    FAIL() << "solved several drives along one odometry";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), "day1.csv + day2.csv");
+    EXPECT_NE(std::string(e.what()).find("takes one drive"), std::string::npos) << e.what();
+  }
 }
 
 struct CommandRun {
@@ -157,15 +269,17 @@ TEST(SeveralDrives, CommandLineRules) {
   EXPECT_EQ(twice.err, "lprcal: command line: field '--drive': " + drive +
                            " is given twice: its ranges would count double\n");
 
+  // One offset shared by several drives is taken, and said (the three-range
+  // drives then fail to solve, which is not the point here).
   const CommandRun offset = run_lprcal("solve --quiet --drive " + drive + " --drive " + other +
                                            " --site " + site_offset + " --out " + table,
                                        dir);
-  EXPECT_EQ(offset.exit_code, 2) << offset.err;
-  EXPECT_NE(offset.err.find("lprcal: " + site_offset +
-                            ": field 'calibration.range_offset': a "
-                            "range offset per drive is not estimated"),
-            std::string::npos)
-      << offset.err;
+  EXPECT_EQ(offset.err.find("calibration.range_offset"), std::string::npos) << offset.err;
+  std::ifstream said(dir / "stdout.txt");
+  std::stringstream out;
+  out << said.rdbuf();
+  EXPECT_NE(out.str().find("drives: one range offset for all 2 drives"), std::string::npos)
+      << out.str();
 
   std::ofstream(other) << "transponder,range_m,time_s\n1,10.0,0.5\n";
   const CommandRun mixed = run_lprcal("solve --quiet --drive " + drive + " --drive " + other +

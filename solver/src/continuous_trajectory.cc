@@ -114,6 +114,7 @@ struct Model {
       case RangeOffsetModel::kNone:
         return 0;
       case RangeOffsetModel::kGlobal:
+      case RangeOffsetModel::kPerDrive:  // a continuous-time solve has one drive
         return 1;
       case RangeOffsetModel::kPerTransponder:
         return static_cast<int>(ids.size());
@@ -677,7 +678,9 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
   model.sigma = site.range_sigma_m;
   model.loss_scale = options.loss_scale_sigmas * site.range_sigma_m;
   model.estimate_scale = site.range_scale;
-  model.offset_model = site.range_offset;
+  // One drive: its own offset is the global one.
+  model.offset_model = site.range_offset == RangeOffsetModel::kPerDrive ? RangeOffsetModel::kGlobal
+                                                                        : site.range_offset;
   model.options = topt;
 
   // Transponders of the drive, dense by id.

@@ -282,9 +282,12 @@ void read_calibration_table(const toml::node& node, Site* site, Problems* proble
       site->range_offset = RangeOffsetModel::kGlobal;
     } else if (*offset == "per_transponder") {
       site->range_offset = RangeOffsetModel::kPerTransponder;
+    } else if (*offset == "per_drive") {
+      site->range_offset = RangeOffsetModel::kPerDrive;
     } else {
       reader.fail(*table->get("range_offset"), "range_offset",
-                  "expected \"none\", \"global\" or \"per_transponder\", got \"" + *offset + "\"");
+                  "expected \"none\", \"global\", \"per_transponder\" or \"per_drive\", got \"" +
+                      *offset + "\"");
     }
   }
   site->range_scale = reader.boolean("range_scale").value_or(false);
@@ -391,7 +394,8 @@ std::string format_site_toml(const Site& site) {
     const char* offset = site.range_offset == RangeOffsetModel::kGlobal ? "global"
                          : site.range_offset == RangeOffsetModel::kPerTransponder
                              ? "per_transponder"
-                             : "none";
+                         : site.range_offset == RangeOffsetModel::kPerDrive ? "per_drive"
+                                                                            : "none";
     text += "\n[calibration]\n";
     text += std::string("range_offset = \"") + offset + "\"\n";
     text += std::string("range_scale = ") + (site.range_scale ? "true" : "false") + "\n";

@@ -77,6 +77,7 @@ Drive merge_drives(const std::vector<Drive>& drives, std::vector<std::int64_t>* 
       }
       merged.ranges.push_back(r);
     }
+    merged.parts.push_back({name_of(drive, d), first + shift, last + shift});
     next_cycle = last + shift + 1;
     if (std::isfinite(last_time)) {
       next_time = last_time + time_shift + kGapBetweenDrivesS;
@@ -87,6 +88,7 @@ Drive merge_drives(const std::vector<Drive>& drives, std::vector<std::int64_t>* 
   }
   if (drives.size() == 1) {
     merged.source = drives.front().source;
+    merged.parts.clear();
   }
   return merged;
 }

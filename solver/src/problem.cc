@@ -136,6 +136,24 @@ Problem build_problem(const Drive& drive, const Site& site) {
     problem.cycle_ids.push_back(cycle);
     problem.cycle_time.push_back(time);
   }
+  problem.drive_names.clear();
+  problem.cycle_drive.assign(problem.num_cycles(), 0);
+  if (drive.parts.empty()) {
+    problem.drive_names.push_back(drive_name);
+  } else {
+    for (const DrivePart& part : drive.parts) {
+      problem.drive_names.push_back(part.source);
+    }
+    for (int k = 0; k < problem.num_cycles(); ++k) {
+      const std::int64_t cycle = problem.cycle_ids[k];
+      for (std::size_t d = 0; d < drive.parts.size(); ++d) {
+        if (cycle >= drive.parts[d].first_cycle && cycle <= drive.parts[d].last_cycle) {
+          problem.cycle_drive[k] = static_cast<int>(d);
+          break;
+        }
+      }
+    }
+  }
 
   // Counting sort of the usable ranges by cycle, keeping drive order within a cycle.
   std::vector<int> count(problem.num_cycles() + 1, 0);

@@ -4,9 +4,11 @@
 // are contiguous, which is the order every stage walks them in).
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "lprcal/drive.h"
@@ -41,7 +43,11 @@ struct Problem {
   // Observations of cycle k are obs[cycle_begin[k] .. cycle_begin[k + 1]).
   std::vector<int> cycle_begin;
   std::vector<Observation> obs;
-  std::vector<int> obs_cycle;        // cycle index of each observation
+  std::vector<int> obs_cycle;  // cycle index of each observation
+  // Several drives in one (Drive::parts): the drive of each cycle index and
+  // each drive's name; one drive (index 0) otherwise.
+  std::vector<int> cycle_drive;
+  std::vector<std::string> drive_names;
   std::vector<int> flagged_by_unit;  // per transponder: ranges with error_code != 0
   // Per observation: far above its transponder's range series (range_series.h),
   // never used. All zero unless the solve filtered the series.
@@ -50,6 +56,13 @@ struct Problem {
   int num_transponders() const { return static_cast<int>(transponder_ids.size()); }
   int num_cycles() const { return static_cast<int>(cycle_ids.size()); }
   int num_obs() const { return static_cast<int>(obs.size()); }
+  int num_drives() const { return std::max(1, static_cast<int>(drive_names.size())); }
+  // Where observation o's range offset sits in RangeCalibration::offset_m:
+  // one entry per drive and transponder.
+  int offset_slot(int o) const {
+    const int drive = cycle_drive.empty() ? 0 : cycle_drive[obs_cycle[o]];
+    return drive * num_transponders() + obs[o].transponder;
+  }
   bool has_prior(int t, int c) const { return fixed[t][c] && prior_weight[t][c] > 0.0; }
   // Held exactly: a site-file known coordinate, not a prior.
   bool held(int t, int c) const { return fixed[t][c] && prior_weight[t][c] == 0.0; }

@@ -4,13 +4,16 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <string>
+#include <utility>
 
 namespace lprcal::internal {
 
 Problem corrected_problem(const Problem& raw, const RangeCalibration& calibration) {
   Problem problem = raw;
-  for (Observation& o : problem.obs) {
-    o.range_m = (o.range_m - calibration.offset_m[o.transponder]) / calibration.scale;
+  for (int o = 0; o < problem.num_obs(); ++o) {
+    Observation& obs = problem.obs[o];
+    obs.range_m = (obs.range_m - calibration.offset_m[raw.offset_slot(o)]) / calibration.scale;
   }
   return problem;
 }
@@ -91,18 +94,21 @@ namespace {
 // Where each unknown sits in the reduced vector.
 struct Layout {
   std::vector<int> coordinate;  // 2 per transponder, -1: not estimated
-  std::vector<int> offset;      // per transponder, -1: no offset of its own estimated
+  std::vector<int> offset;      // per offset slot (Problem::offset_slot), -1: none estimated
   int scale = -1;
   int size = 0;
-  std::vector<int> offset_transponder;  // per offset unknown: its transponder (-1: global)
+  // Per offset unknown: the slots it is the offset of, and its scope for the report.
+  std::vector<std::vector<int>> offset_slots;
+  std::vector<std::string> offset_scope;
 };
 
 Layout make_layout(const Problem& problem, const Site& site, const State& state,
-                   const std::vector<char>& used_by) {
+                   const std::vector<char>& used_by, const std::vector<char>& used_by_drive) {
   Layout layout;
   const int p = problem.num_transponders();
   layout.coordinate.assign(2 * p, -1);
-  layout.offset.assign(p, -1);
+  const int drives = problem.num_drives();
+  layout.offset.assign(static_cast<std::size_t>(drives) * p, -1);
   for (int t = 0; t < p; ++t) {
     if (state.transponder_active[t] == 0) {
       continue;
@@ -113,18 +119,41 @@ Layout make_layout(const Problem& problem, const Site& site, const State& state,
       }
     }
   }
-  if (site.range_offset == RangeOffsetModel::kGlobal) {
+  auto add_offset = [&](std::vector<int> slots, std::string scope) {
     const int index = layout.size++;
-    layout.offset_transponder.push_back(-1);
-    for (int t = 0; t < p; ++t) {
-      layout.offset[t] = index;
+    for (int slot : slots) {
+      layout.offset[slot] = index;
     }
+    layout.offset_slots.push_back(std::move(slots));
+    layout.offset_scope.push_back(std::move(scope));
+  };
+  if (site.range_offset == RangeOffsetModel::kGlobal) {
+    std::vector<int> slots(layout.offset.size());
+    for (std::size_t slot = 0; slot < slots.size(); ++slot) {
+      slots[slot] = static_cast<int>(slot);
+    }
+    add_offset(std::move(slots), "all transponders");
   } else if (site.range_offset == RangeOffsetModel::kPerTransponder) {
     for (int t = 0; t < p; ++t) {
       if (state.transponder_active[t] != 0 && used_by[t] != 0) {
-        layout.offset[t] = layout.size++;
-        layout.offset_transponder.push_back(t);
+        std::vector<int> slots;
+        for (int d = 0; d < drives; ++d) {
+          slots.push_back(d * p + t);
+        }
+        add_offset(std::move(slots), "transponder " + std::to_string(problem.transponder_ids[t]));
       }
+    }
+  } else if (site.range_offset == RangeOffsetModel::kPerDrive) {
+    for (int d = 0; d < drives; ++d) {
+      if (used_by_drive[d] == 0) {
+        continue;
+      }
+      std::vector<int> slots;
+      for (int t = 0; t < p; ++t) {
+        slots.push_back(d * p + t);
+      }
+      add_offset(std::move(slots),
+                 drives == 1 ? std::string("all transponders") : "drive " + problem.drive_names[d]);
     }
   }
   if (site.range_scale) {
@@ -160,7 +189,7 @@ double total_cost(const Problem& raw, const State& state, const RangeCalibration
       }
       const Observation& obs = raw.obs[o];
       const double e = calibration.scale * predicted_range(raw, state, obs, k) +
-                       calibration.offset_m[obs.transponder] - obs.range_m;
+                       calibration.offset_m[raw.offset_slot(o)] - obs.range_m;
       cost += 0.5 * loss.rho(e * e);
     }
   }
@@ -199,7 +228,8 @@ bool linearize(const Problem& raw, const Layout& layout, const State& state,
       const int t = obs.transponder;
       const double rho = predicted_range(raw, state, obs, k);
       const Vec2 u = (state.transponder[t] - state.position[k]) / std::max(rho, 1e-9);
-      const double e = calibration.scale * rho + calibration.offset_m[t] - obs.range_m;
+      const int offset_slot = raw.offset_slot(o);
+      const double e = calibration.scale * rho + calibration.offset_m[offset_slot] - obs.range_m;
       const double w = loss.weight(e * e);
       out->cost += 0.5 * loss.rho(e * e);
       const Vec2 jb = -calibration.scale * u;
@@ -215,8 +245,8 @@ bool linearize(const Problem& raw, const Layout& layout, const State& state,
           jacobian[count++] = calibration.scale * u(axis);
         }
       }
-      if (layout.offset[t] >= 0) {
-        index[count] = layout.offset[t];
+      if (layout.offset[offset_slot] >= 0) {
+        index[count] = layout.offset[offset_slot];
         jacobian[count++] = 1.0;
       }
       if (layout.scale >= 0) {
@@ -280,15 +310,10 @@ void apply_step(const Problem& raw, const Layout& layout, const Linearized& syst
       }
     }
   }
-  for (std::size_t j = 0; j < layout.offset_transponder.size(); ++j) {
-    const int t = layout.offset_transponder[j];
-    if (t < 0) {
-      const int index = layout.offset[0];
-      for (double& offset : calibration->offset_m) {
-        offset += dx(index);
-      }
-    } else {
-      calibration->offset_m[t] += dx(layout.offset[t]);
+  for (const std::vector<int>& slots : layout.offset_slots) {
+    const double step = dx(layout.offset[slots.front()]);
+    for (int slot : slots) {
+      calibration->offset_m[slot] += step;
     }
   }
   if (layout.scale >= 0) {
@@ -317,14 +342,16 @@ RangeCalibrationEstimate estimate_range_calibration(const Problem& raw, const Si
                                                     RangeCalibration* calibration) {
   RangeCalibrationEstimate estimate;
   std::vector<char> used_by(raw.num_transponders(), 0);
+  std::vector<char> used_by_drive(raw.num_drives(), 0);
   for (int k = 0; k < raw.num_cycles(); ++k) {
     for (int o = raw.cycle_begin[k]; o < raw.cycle_begin[k + 1]; ++o) {
       if (used(raw, *state, allowed, o, k)) {
         used_by[raw.obs[o].transponder] = 1;
+        used_by_drive[raw.cycle_drive.empty() ? 0 : raw.cycle_drive[k]] = 1;
       }
     }
   }
-  const Layout layout = make_layout(raw, site, *state, used_by);
+  const Layout layout = make_layout(raw, site, *state, used_by, used_by_drive);
   const int n = layout.size;
 
   double lambda = 1e-6;
@@ -432,15 +459,10 @@ RangeCalibrationEstimate estimate_range_calibration(const Problem& raw, const Si
     }
     estimate.results.push_back({name, scope, value, s, unit});
   };
-  for (std::size_t j = 0; j < layout.offset_transponder.size(); ++j) {
-    const int t = layout.offset_transponder[j];
-    if (t < 0) {
-      add("range offset", "all transponders", layout.offset[0], calibration->offset_m[0], "m",
-          kMaxOffsetSigma);
-    } else {
-      add("range offset", "transponder " + std::to_string(raw.transponder_ids[t]), layout.offset[t],
-          calibration->offset_m[t], "m", kMaxOffsetSigma);
-    }
+  for (std::size_t j = 0; j < layout.offset_slots.size(); ++j) {
+    const int slot = layout.offset_slots[j].front();
+    add("range offset", layout.offset_scope[j], layout.offset[slot], calibration->offset_m[slot],
+        "m", kMaxOffsetSigma);
   }
   if (layout.scale >= 0) {
     add("range scale", "all transponders", layout.scale, calibration->scale, "", kMaxScaleSigma);

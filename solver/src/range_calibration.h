@@ -1,9 +1,9 @@
 #pragma once
 // Range offset and scale as unknowns of the final refinement:
-// measured = scale * |T - B| + offset, with the offset one for all ranges or
-// one per transponder. They join the free transponder coordinates as reduced
-// coordinates (the positions are eliminated per cycle, as in the SchurSolver);
-// the reduced system is dense, of size 2p + (offsets) + (scale).
+// measured = scale * |T - B| + offset, with the offset one for all ranges,
+// one per transponder or one per drive (several drives in one solve). They join the free
+// transponder coordinates as reduced coordinates (the positions are eliminated per cycle, as in the
+// SchurSolver); the reduced system is dense, of size 2p + (offsets) + (scale).
 
 #include <string>
 #include <vector>
@@ -16,12 +16,15 @@
 namespace lprcal::internal {
 
 struct RangeCalibration {
-  std::vector<double> offset_m;  // per transponder index (a global offset: the same everywhere)
+  // Per drive and transponder (Problem::offset_slot); a global offset is the
+  // same everywhere, one per drive the same across a drive's transponders.
+  std::vector<double> offset_m;
   double scale = 1.0;
 
   static RangeCalibration identity(const Problem& problem) {
     RangeCalibration calibration;
-    calibration.offset_m.assign(problem.num_transponders(), 0.0);
+    calibration.offset_m.assign(
+        static_cast<std::size_t>(problem.num_drives()) * problem.num_transponders(), 0.0);
     return calibration;
   }
 };

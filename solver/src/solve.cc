@@ -718,6 +718,12 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
                        "priors (--prior) are taken by the per-cycle solve only; this drive is "
                        "solved in continuous time (no cycle column, or odometry given)");
     }
+    if (drive.parts.size() > 1) {
+      // One continuous path would join the drives across the gap between them.
+      throw InputError(drive.source.empty() ? "drive" : drive.source, 0, "",
+                       "several drives are solved per cycle; a continuous-time solve (no cycle "
+                       "column, or odometry given) takes one drive");
+    }
     return internal::solve_continuous(drive, site, odometry, options, progress);
   }
   if (!site.priors.empty() && (site.range_offset != RangeOffsetModel::kNone || site.range_scale)) {

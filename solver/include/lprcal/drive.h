@@ -23,9 +23,20 @@ struct RangeMeasurement {
   int source_line = 0;  // line in the drive file, for messages and reports
 };
 
+// One of several drives merged into one (merge_drives): its cycles, as
+// renumbered, are first_cycle .. last_cycle.
+struct DrivePart {
+  std::string source;
+  std::int64_t first_cycle = 0;
+  std::int64_t last_cycle = 0;
+};
+
 struct Drive {
   std::string source;  // file name the drive came from ("" if built in memory)
   std::vector<RangeMeasurement> ranges;
+  // Empty for a single drive; else one entry per merged drive, in cycle
+  // order, so that each can have its own range offset.
+  std::vector<DrivePart> parts;
   bool has_time = false;
   // false: asynchronous, every range has its own time_s (sorted by time) and
   // the solver models the trajectory in continuous time (lprcal/trajectory.h).

@@ -24,7 +24,8 @@ Drive parse_drive_csv(const std::string& text, const std::string& source_name);
 // growth of the start values, the motion correction) joins two drives.
 // `cycle_shift` (if given) receives, per drive, the merged number of the
 // drive's first cycle minus its own (add it to a cycle of the drive to find
-// it in the merged one). Throws InputError naming an asynchronous drive (no
+// it in the merged one). The merged drive's `parts` name each drive and its
+// cycles. Throws InputError naming an asynchronous drive (no
 // cycle column) among several: those are solved alone.
 Drive merge_drives(const std::vector<Drive>& drives,
                    std::vector<std::int64_t>* cycle_shift = nullptr);

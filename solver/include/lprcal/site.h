@@ -29,7 +29,10 @@ struct TransponderPrior {
 };
 
 // How the solver models constant range errors (antenna and cable delays).
-enum class RangeOffsetModel { kNone, kGlobal, kPerTransponder };
+// kGlobal is one offset for every range, also across several drives;
+// kPerDrive one for each drive (another day's or vehicle's antenna and
+// cables), the same as kGlobal for a single drive.
+enum class RangeOffsetModel { kNone, kGlobal, kPerTransponder, kPerDrive };
 
 struct Site {
   std::string source;  // file name ("" if built in memory)
