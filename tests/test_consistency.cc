@@ -1,8 +1,9 @@
 // The post-solve consistency test (solver/src/consistency.h): the truth passes,
 // a geometry that is wrong by a little everywhere or bent around one
-// transponder is refused by name, a straight track leaves every side
-// undecided; and end to end, the reconstructions that used to be reported ok
-// while metres off are right or refused.
+// transponder is refused by name, a straight track's truth is not refused
+// (its open sides are the ambiguity classification's, tests/test_ambiguity.cc);
+// and end to end, the reconstructions that used to be reported ok while
+// metres off are right or refused.
 
 #include <gtest/gtest.h>
 
@@ -68,20 +69,18 @@ void refit_positions(Case* c) {
 internal::ConsistencyReport check(const Case& c) {
   internal::ConsistencyOptions options;
   options.range_sigma_m = c.simulation.site.range_sigma_m;
-  options.loss_scale_m = 3.0 * c.simulation.site.range_sigma_m;
   return internal::check_consistency(c.problem, c.state, c.allowed, options);
 }
 
 class TruthIsConsistent : public ::testing::TestWithParam<SiteKind> {};
 
-TEST_P(TruthIsConsistent, NoTransponderNamedAndEverySideDecided) {
+TEST_P(TruthIsConsistent, NoTransponderNamed) {
   Case c = truth_case(GetParam(), 1);
   allow_within_four_sigma(&c);
   const internal::ConsistencyReport report = check(c);
   EXPECT_TRUE(report.consistent()) << report.reason;
   EXPECT_GT(report.residuals, 1000);
   EXPECT_LT(std::abs(report.runs_z), 4.0);
-  EXPECT_TRUE(report.undecided_side.empty());
   for (const internal::TransponderConsistency& row : report.per_transponder) {
     EXPECT_LT(row.misfit_z, 6.0) << "transponder " << c.problem.transponder_ids[row.transponder];
   }
@@ -133,21 +132,14 @@ TEST(Consistency, ATransponderTheGeometryBendsAroundIsNamed) {
       << report.reason;
 }
 
-// Every position on one line: every free transponder's mirror image fits as
-// well, however right the geometry is.
-TEST(Consistency, AStraightTrackLeavesEveryFreeSideUndecided) {
+// Every position on one line: the mirror images fit as well, but the truth
+// is no wrong basin and is not refused.
+TEST(Consistency, AStraightTracksTruthIsNotRefused) {
   Case c = truth_case(SiteKind::kStraight, 1);
   allow_within_four_sigma(&c);
   const internal::ConsistencyReport report = check(c);
   EXPECT_TRUE(report.consistent()) << report.reason;
-  int free = 0;
-  for (int t = 0; t < c.problem.num_transponders(); ++t) {
-    free += !c.problem.fixed[t][0] && !c.problem.fixed[t][1] ? 1 : 0;
-  }
-  EXPECT_EQ(static_cast<int>(report.undecided_side.size()), free);
-  for (double d : report.mirror_distance_m) {
-    EXPECT_GT(d, 9.0);  // transponders stand 5-20 m off the track: twice that apart
-  }
+  EXPECT_GT(report.residuals, 1000);
 }
 
 // End to end: a survey is right, or it is refused, or the transponders it

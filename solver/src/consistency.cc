@@ -5,8 +5,9 @@
 //   at z = -5.4 where correct solves stay within +-2.7;
 // - a distorted frame held by one known transponder (seed site, seed 5,
 //   80 start blocks): the known transponder's residuals 12.6 standard errors
-//   above the others', where correct solves stay below 3.8;
-// - a straight track: every free transponder's mirror image fits as well.
+//   above the others', where correct solves stay below 3.8.
+// A straight track's undecided sides are not inconsistent: the ambiguity
+// classification (ambiguity.h) reports them.
 
 #include "consistency.h"
 
@@ -14,7 +15,6 @@
 #include <cmath>
 #include <cstdio>
 
-#include "multilateration.h"
 #include "objectives.h"
 
 namespace lprcal::internal {
@@ -188,103 +188,6 @@ ConsistencyReport check_consistency(const Problem& problem, const State& state,
                   "%.1f, limit %.1f), a wrong local minimum rather than a consistent survey",
                   report.runs_z, -options.max_runs_deficit_z);
     report.reason = "worst at transponders " + id_list(problem, report.inconsistent, 5) + detail;
-  }
-
-  // Sides: a free transponder is moved to its mirror image across the line
-  // of the positions that see it, and it and those positions are re-fitted
-  // (every other transponder held). Holding the positions would not do: they
-  // were fitted with the transponder on its side, and the few centimetres of
-  // noise they absorbed make any mirror look worse.
-  const RobustLoss loss{Loss::kCauchy, options.loss_scale_m};
-  const double sigma2 = options.range_sigma_m * options.range_sigma_m;
-  std::vector<std::vector<int>> cycle_observations(problem.num_cycles());
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      if (allowed[o] != 0 && state.transponder_active[problem.obs[o].transponder] != 0) {
-        cycle_observations[k].push_back(o);
-      }
-    }
-  }
-  State trial = state;
-  for (int t = 0; t < p; ++t) {
-    if (state.transponder_active[t] == 0 || problem.fully_known(t) || observations[t].size() < 3) {
-      continue;
-    }
-    const std::vector<Anchor> anchors = anchors_from_positions(problem, state, observations[t]);
-    if (anchors.size() < 3) {
-      continue;
-    }
-    const Line line = principal_line(anchors);
-    // A known coordinate decides the side when the mirror image would move it.
-    const Vec2 image = mirror(line, state.transponder[t]);
-    auto hold_known = [&](Vec2 point) {
-      for (int axis = 0; axis < 2; ++axis) {
-        if (problem.fixed[t][axis]) {
-          point(axis) = problem.known[t](axis);
-        }
-      }
-      return point;
-    };
-    if ((hold_known(image) - image).norm() > 10.0 * options.loss_scale_m) {
-      continue;
-    }
-    std::vector<int> cycles;
-    for (int o : observations[t]) {
-      cycles.push_back(problem.obs_cycle[o]);
-    }
-    auto cost_of = [&](const State& s) {
-      double cost = 0.0;
-      for (int k : cycles) {
-        for (int o : cycle_observations[k]) {
-          const double e = problem.obs[o].range_m - predicted_range(problem, s, problem.obs[o], k);
-          cost += 0.5 * loss.rho(e * e);
-        }
-      }
-      return cost;
-    };
-    // Both sides get the same re-fit, so the comparison is fair also from a
-    // state that is not quite at its minimum.
-    auto refit_from = [&](const Vec2& start) {
-      for (int k : cycles) {
-        trial.position[k] = state.position[k];
-      }
-      trial.transponder[t] = hold_known(start);
-      constexpr int kRounds = 2;
-      for (int round = 0; round < kRounds; ++round) {
-        trial.transponder[t] =
-            hold_known(fit_point(anchors_from_positions(problem, trial, observations[t]),
-                                 trial.transponder[t], loss)
-                           .point);
-        for (int k : cycles) {
-          const std::vector<Anchor> seen =
-              anchors_from_transponders(problem, trial, cycle_observations[k]);
-          if (seen.size() >= 3) {
-            trial.position[k] = fit_point(seen, trial.position[k], loss).point;
-          }
-        }
-      }
-      return cost_of(trial);
-    };
-    const double own_cost = refit_from(state.transponder[t]);
-    const Vec2 own = trial.transponder[t];
-    const double image_cost = refit_from(image);
-    const double distance = (trial.transponder[t] - own).norm();
-    const double chi2 = 2.0 * (image_cost - own_cost) / sigma2;
-    // Decided by the sum alone is not enough: a reconstruction with mirrored
-    // transponders bends a straight track by up to a metre until their
-    // images cost a little on every range (0.05-0.2 per range, 60-235 in
-    // all); the least decided right sides of loop seeds 1-10 cost 1.9-2.4
-    // per range, the hall's and the seed site's tens.
-    const double per_range = chi2 / static_cast<double>(observations[t].size());
-    if (trial.transponder[t].allFinite() && distance > 10.0 * options.loss_scale_m &&
-        (chi2 < options.min_mirror_chi2 || per_range < options.min_mirror_chi2_per_range)) {
-      report.undecided_side.push_back(t);
-      report.mirror_distance_m.push_back(distance);
-    }
-    trial.transponder[t] = state.transponder[t];
-    for (int k : cycles) {
-      trial.position[k] = state.position[k];
-    }
   }
   return report;
 }

@@ -1,9 +1,9 @@
 #pragma once
 // Post-solve consistency: tells a reconstruction in a wrong local minimum
-// from a right one by the structure of its residuals, and finds transponders
-// whose side of the drive the ranges cannot decide. The residual test and the
-// unexplained-cycle test both pass such reconstructions: a wrong basin fits
-// the ranges it kept, and a mirror image fits all of them.
+// from a right one by the structure of its residuals. The residual test and
+// the unexplained-cycle test pass such reconstructions: a wrong basin fits
+// the ranges it kept. (Sides a straight drive leaves open are not a wrong
+// basin: ambiguity.h reports them.)
 
 #include <string>
 #include <vector>
@@ -14,7 +14,6 @@ namespace lprcal::internal {
 
 struct ConsistencyOptions {
   double range_sigma_m = 0.03;
-  double loss_scale_m = 0.09;  // of the robust refinement: the mirror fits use it
   // Pooled runs test: a correct solve leaves independent residuals along the
   // drive, so the count of sign changes is near its expectation; a wrong
   // geometry leaves a smooth misfit that the ranges follow for many cycles.
@@ -23,12 +22,6 @@ struct ConsistencyOptions {
   // the others' mean square: the geometry bends around it. The limit grows
   // with the number of transponders (2.5 sqrt(2 ln p), 8.9 for 600).
   double max_misfit_z = 6.0;
-  // A mirror image this close in chi-square to the reported position is
-  // indistinguishable by the ranges (25: five sigma).
-  double min_mirror_chi2 = 25.0;
-  // ... and this much per range of the transponder: on average each of its
-  // ranges must speak against the image by a standard deviation.
-  double min_mirror_chi2_per_range = 0.8;
 };
 
 struct TransponderConsistency {
@@ -48,11 +41,6 @@ struct ConsistencyReport {
   // worst first. A non-empty list refuses the reconstruction.
   std::vector<int> inconsistent;
   std::string reason;  // one line naming them, empty when consistent
-  // Free transponders whose mirror image across the line of the positions
-  // that see them fits the ranges as well: placed, but on a side the drive
-  // does not decide. Not a wrong reconstruction, but never `ok`.
-  std::vector<int> undecided_side;
-  std::vector<double> mirror_distance_m;  // per entry of undecided_side
 
   bool consistent() const { return inconsistent.empty(); }
 };

@@ -216,11 +216,10 @@ double unexplained_cycle_share(const Problem& problem, const State& state, doubl
 namespace {
 
 internal::ConsistencyReport residual_consistency(const Problem& problem, const Site& site,
-                                                 const SolveOptions& options, const State& state,
+                                                 const State& state,
                                                  const std::vector<char>& allowed) {
   internal::ConsistencyOptions consistency_options;
   consistency_options.range_sigma_m = site.range_sigma_m;
-  consistency_options.loss_scale_m = options.loss_scale_sigmas * site.range_sigma_m;
   return internal::check_consistency(problem, state, allowed, consistency_options);
 }
 
@@ -454,7 +453,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
   // calibrated: their offset and scale leave structured residuals in a right
   // geometry too.
   if (check_residuals && summary.termination == TerminationType::kConvergence) {
-    result.consistency = residual_consistency(problem, site, options, state, allowed);
+    result.consistency = residual_consistency(problem, site, state, allowed);
     result.consistency_tested = true;
   }
 
@@ -850,8 +849,7 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
     check_known_coordinates(problem, site, options, chosen.state);
     // Once more on what is reported if the joint calibration above moved it.
     if (test_residual_structure && (calibrate || !chosen.consistency_tested)) {
-      chosen.consistency =
-          residual_consistency(problem, site, options, chosen.state, chosen.allowed);
+      chosen.consistency = residual_consistency(problem, site, chosen.state, chosen.allowed);
     }
     if (!chosen.consistency.consistent()) {
       chosen.summary.termination = TerminationType::kNoConvergence;
@@ -887,22 +885,6 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
     };
     internal::classify_degenerate_geometry(problem, site, chosen.state, chosen.allowed,
                                            refine_jointly, &survey);
-    // The consistency test's own mirror test, as a second opinion: a side it
-    // finds undecided that the classification above kept ok is reported poor,
-    // its error radius reaching the other image; never ok.
-    const internal::ConsistencyReport& consistency = chosen.consistency;
-    for (std::size_t i = 0; i < consistency.undecided_side.size(); ++i) {
-      const int id = problem.transponder_ids[consistency.undecided_side[i]];
-      for (TransponderResult& row : survey.transponders) {
-        if (row.id != id || row.status != TransponderStatus::kOk) {
-          continue;
-        }
-        row.status = TransponderStatus::kPoor;
-        row.error_radius95_m = std::max(row.error_radius95_m, consistency.mirror_distance_m[i]);
-        --summary.transponders_ok;
-        ++summary.transponders_poor;
-      }
-    }
   }
   if (!calibration_results.empty()) {
     // Stated at the range sigma; scaled up as the transponders' when the residuals say worse.
