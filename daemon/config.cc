@@ -153,6 +153,11 @@ const std::vector<OptionDef>& option_table() {
           "storage.commit_interval_ms", 50, 1000,
           [](auto& c) -> auto& { return c.commit_interval_ms; },
           "recorded cycles are committed at least this often (a crash loses at most this much)"),
+      integer_option(
+          "storage.max_held_cycles", 100, 100000000,
+          [](auto& c) -> auto& { return c.max_held_cycles; },
+          "cycles held in memory while the store refuses them (a full disk); beyond, the "
+          "recording stops failed, the cycles committed before kept"),
       string_option(
           "control.socket", [](auto& c) -> auto& { return c.control_socket; },
           "the Unix control socket (mode 0660)"),

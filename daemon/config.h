@@ -18,6 +18,7 @@ struct DaemonConfig {
   std::string site_file;  // required: heights, known coordinates, tolerance
   std::string database = "/var/lib/lprcal/lprcal.db";
   int commit_interval_ms = 1000;  // recorded cycles are committed at least this often
+  int max_held_cycles = 1000000;  // held in memory while the store refuses them
   std::string control_socket = "/run/lprcal/control.sock";
   std::string control_group = "lprcal";  // besides root, members may send commands
   int control_max_clients = 16;

@@ -22,9 +22,6 @@ namespace lprcal {
 namespace {
 
 constexpr int kTickMs = 250;
-// Cycles kept in memory while the disk refuses them; beyond this the
-// recording stops (failed) rather than eat the machine's memory.
-constexpr std::size_t kMaxPendingCycles = 1000000;
 
 class Cancelled : public std::runtime_error {
  public:
@@ -147,6 +144,7 @@ Daemon::Daemon(DaemonConfig config) : config_(std::move(config)) {
                                           std::chrono::milliseconds(config_.commit_interval_ms));
   if (resume_recording) {
     writer_->begin(state_.drive_id);
+    writer_pending_bound_ = 0;
     last_recorded_cycle_ = store_->last_unit_cycle(state_.drive_id);
     resumed_ = true;
     log_line(LogPriority::kNotice, "resuming the recording of drive " +
@@ -259,7 +257,17 @@ void Daemon::set_state(const std::string& state, const std::string& detail) {
   state_.state = state;
   state_.detail = detail;
   state_.updated_at = realtime_now_s();
-  store_->save_state(state_);
+  // A full or read-only disk must not take the daemon down with the state it
+  // could not save: the state holds in memory, and status says it is unsaved.
+  try {
+    store_->save_state(state_);
+    state_save_error_.clear();
+  } catch (const std::exception& e) {
+    state_save_error_ = e.what();
+    log_limited(LogPriority::kError, "save-state",
+                "state " + state + " is not saved (" + state_save_error_ +
+                    "); a restart now resumes the state saved before");
+  }
   notify_status(detail.empty() ? state : state + ": " + detail);
   log_line(state == "failed" ? LogPriority::kError : LogPriority::kInfo,
            "state " + state + (detail.empty() ? "" : ": " + detail));
@@ -286,8 +294,12 @@ void Daemon::on_bus() {
     last_recorded_cycle_ = cycle.cycle;
     pending_.push_back(std::move(cycle));
   }
-  if (cycles_not_committed() > kMaxPendingCycles) {
+  // The writer's count only falls between hand-overs, so the count taken at
+  // the last one bounds it: its lock is taken only when the bound is reached.
+  const std::size_t limit = static_cast<std::size_t>(config_.max_held_cycles);
+  if (pending_.size() + writer_pending_bound_ > limit && cycles_not_committed() > limit) {
     pending_.clear();
+    writer_pending_bound_ = 0;
     writer_->discard();
     set_state("failed", "recording of drive " + std::to_string(state_.drive_id) +
                             " stopped: the store refused cycles for too long (" +
@@ -302,6 +314,7 @@ void Daemon::commit_pending(bool all) {
   const std::uint64_t missed = transport_->status().missed_cycles;
   writer_->hand_over(std::move(pending_), missed - missed_at_last_commit_ + downtime_missed_);
   pending_.clear();
+  writer_pending_bound_ = writer_->status().pending_cycles;
   missed_at_last_commit_ = missed;
   downtime_missed_ = 0;
   if (all) {
@@ -521,6 +534,9 @@ nlohmann::json Daemon::cmd_status() const {
   reply["detail"] = state_.detail;
   reply["drive"] = state_.drive_id;
   reply["calibration"] = state_.calibration_id;
+  if (!state_save_error_.empty()) {
+    reply["state_save_error"] = state_save_error_;
+  }
   reply["bus"] = transport_json(transport_->status());
   reply["bus"]["kind"] = config_.bus.kind;
   if (state_.state == "recording") {
@@ -565,6 +581,7 @@ nlohmann::json Daemon::cmd_record_start(const nlohmann::json& request) {
   state_.drive_id = store_->begin_drive(name, source);
   pending_.clear();
   writer_->begin(state_.drive_id);
+  writer_pending_bound_ = 0;
   last_recorded_cycle_.reset();
   missed_at_last_commit_ = transport_->status().missed_cycles;
   coverage_ = nlohmann::json();

@@ -100,9 +100,11 @@ class Daemon {
   std::vector<CycleRecord> pending_;  // received, not yet handed to writer_
   std::uint64_t missed_at_last_commit_ = 0;
   std::optional<std::uint32_t> last_recorded_cycle_;
-  bool resumed_ = false;               // recording resumed after a restart
-  std::uint64_t downtime_missed_ = 0;  // cycles the unit sent while the daemon was down
-  std::string last_commit_error_;      // the writer's refusal as last logged
+  bool resumed_ = false;                  // recording resumed after a restart
+  std::uint64_t downtime_missed_ = 0;     // cycles the unit sent while the daemon was down
+  std::string last_commit_error_;         // the writer's refusal as last logged
+  std::size_t writer_pending_bound_ = 0;  // the writer's count at the last hand-over, or more
+  std::string state_save_error_;          // why the last state change is not in the store
   std::unique_ptr<Job> job_;
   bool job_done_ = false;
   nlohmann::json coverage_;

@@ -238,6 +238,73 @@ TEST_F(Faults, ReadOnlyStorageAtStartIsOneClearLineAndExitOne) {
             static_cast<std::int64_t>(read_drive_csv(dir_.file("sim/drive.csv")).ranges.size()));
 }
 
+// A disk that stays full: the cycles held in memory reach
+// storage.max_held_cycles and the recording stops failed, by name, instead of
+// eating the machine's memory. What was committed before stays; the daemon
+// serves on, and records again once space returns.
+TEST_F(Faults, DiskFullForTooLongStopsTheRecordingFailedKeepingWhatWasCommitted) {
+  const std::string store_dir = dir_.file("store");
+  fs::create_directories(store_dir);
+  const std::string reason = harness::mount_tmpfs(store_dir, "size=4m");
+  if (!reason.empty()) {
+    GTEST_SKIP() << "cannot mount a small tmpfs to fill (" << reason << ")";
+  }
+  database_ = store_dir + "/lprcal.db";
+  write_config({{"storage", "max_held_cycles = 100"}});
+  testing::ChildProcess daemon = start_daemon();
+  ASSERT_EQ(client({"record", "start", "--name", "full for good"}).exit_code, 0);
+  testing::ChildProcess unit = start_unit({"--wait-for-client"}, 10);
+  ASSERT_TRUE(testing::wait_until([&] { return recorded_cycles() >= 20; }, seconds(20)));
+  const std::string filler = store_dir + "/filler";
+  {
+    const int fd = open(filler.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+    ASSERT_GE(fd, 0);
+    const std::string block(4096, 'x');
+    while (write(fd, block.data(), block.size()) > 0) {
+    }
+    while (write(fd, block.data(), 1) > 0) {
+    }
+    close(fd);
+  }
+  const std::int64_t committed_when_full = recorded_cycles();
+  nlohmann::json s;
+  ASSERT_TRUE(testing::wait_until(
+      [&] {
+        try {
+          s = status();
+        } catch (const std::exception&) {
+          return !daemon.running();
+        }
+        return s.value("state", "") == "failed";
+      },
+      seconds(60)))
+      << s.dump();
+  ASSERT_TRUE(daemon.running()) << daemon_log();
+  EXPECT_NE(s.value("detail", "").find("stopped: the store refused cycles for too long"),
+            std::string::npos)
+      << s.dump();
+  EXPECT_NE(s.value("detail", "").find("No space left on device"), std::string::npos) << s.dump();
+  EXPECT_NE(daemon_log().find("refused cycles for too long"), std::string::npos) << daemon_log();
+  // The full disk cannot take the failed state either: said, not fatal.
+  EXPECT_NE(s.value("state_save_error", "").find("No space left on device"), std::string::npos)
+      << s.dump();
+  // Served on; what was committed before the disk filled is still there.
+  const testing::CommandResult drives = client({"drives"});
+  EXPECT_EQ(drives.exit_code, 0) << drives.err;
+  ASSERT_EQ(unlink(filler.c_str()), 0);
+  {
+    Store store(database_);
+    EXPECT_GE(static_cast<std::int64_t>(store.load_cycles(1).size()), committed_when_full);
+    EXPECT_TRUE(store.integrity_ok());
+  }
+  const testing::CommandResult again = client({"record", "start", "--name", "space again"});
+  EXPECT_EQ(again.exit_code, 0) << again.err;
+  s = status();
+  EXPECT_EQ(s.value("state", ""), "recording");
+  EXPECT_FALSE(s.contains("state_save_error")) << s.dump();
+  EXPECT_EQ(daemon.stop(), 0) << daemon_log();
+}
+
 // Found by these tests: `record stop` while the live-coverage solve ran
 // joined the worker twice and failed with "Invalid argument", leaving the
 // drive recording and the daemon busy for good.
