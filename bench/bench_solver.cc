@@ -5,7 +5,8 @@
 //   BM_CompareCeres/<kind>/<seed>          lprcal and Ceres from the same start, one run
 //                                          (compiled only when Ceres is found)
 // and, for hall and loop, BM_Solve/<kind>/<seed>/solver_threads:1 and
-// BM_RefineFromTruth/<kind>/solver_threads:1. `--large` adds the port cases.
+// BM_RefineFromTruth/<kind>/solver_threads:1. `--large` adds the port cases, among them
+// BM_Solve/port/1/cycles:<n>, the port's route driven in n cycles.
 // Simulations and problem set-up happen outside the timed loops.
 
 #include <benchmark/benchmark.h>
@@ -19,6 +20,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -58,13 +60,15 @@ double peak_rss_mb() {
 
 // Simulations are cached: Google Benchmark calls a case several times while
 // it settles on an iteration count, and the simulation is not what is timed.
-const Simulation& simulation_of(SiteKind kind, std::uint64_t seed) {
-  static std::map<std::pair<int, std::uint64_t>, std::unique_ptr<Simulation>> cache;
-  auto& entry = cache[{static_cast<int>(kind), seed}];
+// `cycles` > 0 drives the kind's route in that many cycles (SimulationOptions::cycles).
+const Simulation& simulation_of(SiteKind kind, std::uint64_t seed, int cycles = 0) {
+  static std::map<std::tuple<int, std::uint64_t, int>, std::unique_ptr<Simulation>> cache;
+  auto& entry = cache[{static_cast<int>(kind), seed, cycles}];
   if (!entry) {
     SimulationOptions options;
     options.kind = kind;
     options.seed = seed;
+    options.cycles = cycles;
     entry = std::make_unique<Simulation>(simulate(options));
   }
   return *entry;
@@ -184,8 +188,8 @@ double transponder_rms_error(const Problem& problem, const State& state, const S
   return count > 0 ? std::sqrt(sum / count) : 0.0;
 }
 
-void BM_Solve(benchmark::State& state, SiteKind kind, std::uint64_t seed, int threads) {
-  const Simulation& simulation = simulation_of(kind, seed);
+void BM_Solve(benchmark::State& state, SiteKind kind, std::uint64_t seed, int threads, int cycles) {
+  const Simulation& simulation = simulation_of(kind, seed, cycles);
   SolveOptions options;
   options.threads = threads;
   Survey survey;
@@ -393,7 +397,7 @@ void register_benchmarks() {
   for (const Kind& k : kKinds) {
     const std::string name =
         std::string("BM_Solve/") + to_string(k.kind) + "/" + std::to_string(k.solve_seed);
-    benchmark::RegisterBenchmark(name.c_str(), BM_Solve, k.kind, k.solve_seed, 0)
+    benchmark::RegisterBenchmark(name.c_str(), BM_Solve, k.kind, k.solve_seed, 0, 0)
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
   }
@@ -405,7 +409,7 @@ void register_benchmarks() {
     }
     const std::string name = std::string("BM_Solve/") + to_string(k.kind) + "/" +
                              std::to_string(k.solve_seed) + "/solver_threads:1";
-    benchmark::RegisterBenchmark(name.c_str(), BM_Solve, k.kind, k.solve_seed, 1)
+    benchmark::RegisterBenchmark(name.c_str(), BM_Solve, k.kind, k.solve_seed, 1, 0)
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
   }
@@ -445,9 +449,20 @@ void register_benchmarks() {
 }
 
 // The port (200 000 cycles, about 600 transponders, 1.4 M ranges): minutes and gigabytes with
-// Ceres, so only with --large. The refinement alone (the start-value pipeline does not scale
-// to it yet, docs/performance.md), lprcal on every core, Ceres SPARSE_SCHUR on one.
+// Ceres, so only with --large: the whole solve, the refinement alone, lprcal on every core,
+// Ceres SPARSE_SCHUR on one.
 void register_large_benchmarks() {
+  // The whole solve of the port's route driven in fewer cycles (same 604 transponders), then
+  // in its own 200 000: how the solve, start values included, grows with the drive.
+  for (const int cycles : {20000, 50000, 0}) {
+    const std::string name =
+        std::string("BM_Solve/port/1") + (cycles > 0 ? "/cycles:" + std::to_string(cycles) : "");
+    benchmark::RegisterBenchmark(name.c_str(), BM_Solve, SiteKind::kPort, std::uint64_t{1}, 0,
+                                 cycles)
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime()
+        ->Iterations(1);
+  }
   benchmark::RegisterBenchmark("BM_RefineFromTruth/port", BM_RefineFromTruth, SiteKind::kPort, 0)
       ->Unit(benchmark::kMillisecond)
       ->UseRealTime()

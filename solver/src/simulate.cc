@@ -638,6 +638,9 @@ void validate(const SimulationOptions& o) {
   if (o.min_visible < 1 || o.max_visible < o.min_visible || o.max_visible > 1000) {
     fail("min_visible, max_visible: need 1 <= min_visible <= max_visible");
   }
+  if (o.cycles < 0 || o.cycles == 1) {
+    fail("cycles: must be 0 (the site kind's own) or at least 2");
+  }
   probability(o.dropout_probability, "dropout_probability");
   probability(o.multipath_fraction, "multipath_fraction");
   probability(o.gross_outlier_probability, "gross_outlier_probability");
@@ -818,6 +821,10 @@ Simulation simulate(const SimulationOptions& options) {
     case SiteKind::kPort:
       layout = port_layout(layout_random);
       break;
+  }
+  if (options.cycles > 0) {
+    layout.cycles = options.cycles;
+    layout.speed_mps = layout.path.length() * layout.rate_hz / (layout.cycles - 1);
   }
   place_randomly(layout, layout_random);
   const std::size_t count = layout.transponders.size();

@@ -124,10 +124,23 @@ std::vector<Block> candidate_blocks(const Problem& problem, const Visibility& vi
     for (int i = 0; i < kBlockSize; ++i) {
       block.transponders.push_back(static_cast<int>((key >> (16 * i)) & 0xffff));
     }
+    // Only the cycles of the block's least seen transponder can see all four: scanning
+    // those, not the whole drive, keeps the candidates linear in the drive (150 scans of
+    // 200 000 cycles were a tenth of the port's block stage).
+    int rarest = block.transponders[0];
     for (int t : block.transponders) {
       mark[t] = 1;
+      if (visibility.by_transponder[t].size() < visibility.by_transponder[rarest].size()) {
+        rarest = t;
+      }
     }
-    for (int k = 0; k < n; ++k) {
+    int previous = -1;
+    for (int o_rarest : visibility.by_transponder[rarest]) {
+      const int k = problem.obs_cycle[o_rarest];
+      if (k == previous) {
+        continue;
+      }
+      previous = k;
       int hits = 0;
       for (int o : visibility.by_cycle[k]) {
         hits += mark[problem.obs[o].transponder];
@@ -654,6 +667,7 @@ class Grower {
     side_uncertain_.assign(problem_.num_transponders(), 0);
     position_firm_.assign(problem_.num_cycles(), 0);
     soft_run_.assign(problem_.num_cycles(), 0);
+    closed_form_refused_.assign(problem_.num_cycles(), -1);
     for (int k = 0; k < problem_.num_cycles(); ++k) {
       try_locate_position(k, -1);
     }
@@ -776,6 +790,7 @@ class Grower {
   }
 
   void joint_refine(int max_iterations) {
+    transponders_moved();
     refine(problem_, state_, allowed_, gauge_, loss_.scale, max_iterations, threads_, &state_);
   }
 
@@ -785,6 +800,7 @@ class Grower {
   void growth_refine() {
     constexpr int kGrowthIterations = 12;
     constexpr double kGrowthFunctionTolerance = 1e-6;
+    transponders_moved();
     refine(problem_, state_, allowed_, gauge_, loss_.scale, kGrowthIterations, threads_, &state_,
            kGrowthFunctionTolerance);
   }
@@ -834,6 +850,12 @@ class Grower {
 
   double side_tolerance_m() const { return std::max(2.0 * sigma_, 0.05); }
 
+  std::int64_t closed_form_key(std::size_t anchors) const {
+    return transponder_epoch_ * 65536 + static_cast<std::int64_t>(anchors);
+  }
+  // Called wherever located transponders move or change their side.
+  void transponders_moved() { ++transponder_epoch_; }
+
   std::vector<Anchor> position_anchors(int t) const {
     std::vector<Anchor> anchors;
     for (int o : visibility_.by_transponder[t]) {
@@ -866,10 +888,18 @@ class Grower {
       if (anchors.size() < 3) {
         return false;
       }
+      // Between two moves of the located transponders their set only grows, so the same
+      // epoch and anchor count mean the same anchors and the same refusal: every growth
+      // round retried every cycle still unlocated, a closed-form fit each.
+      const std::int64_t key = closed_form_key(anchors.size());
+      if (closed_form_refused_[k] == key) {
+        return false;
+      }
       const LocatedPoint located = locate_point(anchors, loss_);
       if (!located.ok || located.best.median_abs_residual > accept_median_ ||
           weakest_information(located.best) < kMinPositionInformation ||
           located.mirror_cost - located.best.cost < decisive_cost()) {
+        closed_form_refused_[k] = key;
         return false;
       }
       state_.position[k] = located.best.point;
@@ -974,6 +1004,7 @@ class Grower {
         state_.transponder[t] = fit.point;
       }
       side_uncertain_[t] = 0;
+      transponders_moved();
       votes_mirrored_[t] = votes_as_located_[t] = 0.0;
     }
   }
@@ -1040,6 +1071,7 @@ class Grower {
         continue;
       }
       anchors_at_check_[t] = static_cast<int>(anchors.size());
+      transponders_moved();
       const Line line = principal_line(anchors);
       const PointFit current = fit_point(anchors, state_.transponder[t], loss_);
       const PointFit flipped = fit_point(anchors, mirror(line, current.point), loss_);
@@ -1088,8 +1120,12 @@ class Grower {
         changed |= try_locate_transponder(t);
       }
       recheck_sides();
-      const bool grew_enough = located_positions() > positions_at_refine * 13 / 10 ||
-                               located_transponders() >= transponders_at_refine + 2;
+      // Two more transponders on a small site, a sixteenth more on a large one: a fixed two
+      // refined the whole located drive some 300 times on the port's 600 transponders.
+      const bool grew_enough =
+          located_positions() > positions_at_refine * 13 / 10 ||
+          located_transponders() >=
+              transponders_at_refine + std::max(2, transponders_at_refine / 16);
       if (grew_enough || (!changed && (located_positions() != positions_at_refine ||
                                        located_transponders() != transponders_at_refine))) {
         growth_refine();
@@ -1117,7 +1153,17 @@ class Grower {
   // transponders it sees. Most of both are right after the growth, so the few
   // that went astray (a side chosen on a straight stretch, a position led off
   // by one) are outvoted under the robust loss.
+  //
+  // A transponder is located afresh in a later pass only if that pass can find
+  // it elsewhere: when a position that sees it was relocated, or its anchors
+  // changed by a tenth. The joint refinement between passes moves everything a
+  // little, which moves no minimum of its ranges far; locating every
+  // transponder from its thousand positions in every pass was a quarter of the
+  // loop's whole solve.
   void polish(int max_passes) {
+    const int p = problem_.num_transponders();
+    std::vector<char> relocate(p, 1);
+    std::vector<std::size_t> anchors_at_locate(p, 0);
     for (int pass = 0; pass < max_passes; ++pass) {
       int changed = 0;
       for (int t = 0; t < problem_.num_transponders(); ++t) {
@@ -1134,10 +1180,19 @@ class Grower {
           changed += try_locate_transponder(t) ? 1 : 0;
           continue;
         }
+        const std::size_t before = anchors_at_locate[t];
+        if (relocate[t] == 0 &&
+            10 * std::max(anchors.size(), before) <= 11 * std::min(anchors.size(), before)) {
+          const PointFit current = fit_point(anchors, state_.transponder[t], loss_);
+          state_.transponder[t] = current.point;
+          continue;
+        }
         const LocatedPoint located = locate_point(anchors, loss_);
         if (!located.ok || located.best.median_abs_residual > accept_median_) {
           continue;
         }
+        relocate[t] = 0;
+        anchors_at_locate[t] = anchors.size();
         const PointFit current = fit_point(anchors, state_.transponder[t], loss_);
         if (located.best.cost < current.cost - decisive_cost()) {
           state_.transponder[t] = located.best.point;
@@ -1169,6 +1224,9 @@ class Grower {
           state_.position_active[k] = 1;
           position_firm_[k] = 1;
           ++changed;
+          for (int o : visibility_.by_cycle[k]) {
+            relocate[problem_.obs[o].transponder] = 1;
+          }
         }
       }
       joint_refine(30);
@@ -1215,6 +1273,8 @@ class Grower {
   std::vector<double> votes_mirrored_;  // evidence from positions off that line
   std::vector<double> votes_as_located_;
   std::vector<int> anchors_at_check_;
+  std::int64_t transponder_epoch_ = 0;
+  std::vector<std::int64_t> closed_form_refused_;  // closed_form_key of the last refusal, or -1
 };
 
 }  // namespace

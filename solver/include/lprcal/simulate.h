@@ -45,6 +45,9 @@ struct SimulationOptions {
   // A fully asynchronous log (docs/simulator.md): every range at its own
   // instant, polled one after another across the cycle, no cycle column.
   bool asynchronous = false;
+  // 0: the site kind's own drive. Otherwise the same route in this many cycles (driven faster):
+  // the benchmark's smaller port-like cases, to see how the solve grows with the drive.
+  int cycles = 0;
 };
 
 // Named sets of real-world effects (docs/simulator.md): "default" (the options' defaults),
