@@ -443,7 +443,14 @@ LmResult refine(const Problem& problem, const State& shape, const std::vector<ch
                 const std::array<int, 2>& gauge, double loss_scale, int max_iterations, int threads,
                 State* state, double function_tolerance = 1e-8) {
   const ActiveSet active = gauge_active_set(problem, shape, allowed, gauge);
-  SchurSolver solver(problem, active, LinearSolverType::kAutomatic, 600, threads);
+  // The dense reduced system is sized by all the site's transponders, located or not: while
+  // the port's growth had fewer than 300 located, every iteration factorised 1208 x 1208
+  // (44 % of its whole solve). Dense only where the whole site is small.
+  constexpr int kDenseLimit = 600;
+  const bool small_site = 2 * problem.num_transponders() <= kDenseLimit;
+  SchurSolver solver(problem, active,
+                     small_site ? LinearSolverType::kAutomatic : LinearSolverType::kCholmod,
+                     kDenseLimit, threads);
   RangeObjective objective(problem, RobustLoss{Loss::kCauchy, loss_scale});
   LmOptions options;
   options.max_iterations = max_iterations;
