@@ -693,6 +693,40 @@ TEST(SimulateOptions, RejectsInvalidOptions) {
   rejects([](SimulationOptions& o) { o.multipath_fraction = -0.1; });
   rejects([](SimulationOptions& o) { o.multipath_max_m = o.multipath_min_m - 0.1; });
   rejects([](SimulationOptions& o) { o.unit_error_probability = std::nan(""); });
+  rejects([](SimulationOptions& o) { o.cycles = 1; });
+  rejects([](SimulationOptions& o) { o.cycles = -5; });
+}
+
+// `cycles` drives the same site's route in that many cycles (the benchmark's smaller port-like
+// cases): the transponders and known coordinates stay, the drive is as long as asked for.
+TEST(SimulateOptions, CyclesDriveTheSameRouteInThatManyCycles) {
+  SimulationOptions options;
+  options.kind = SiteKind::kLoop;
+  const Simulation own = simulate(options);
+  options.cycles = 1200;
+  const Simulation fewer = simulate(options);
+  std::set<std::int64_t> cycles;
+  for (const RangeMeasurement& r : fewer.drive.ranges) {
+    cycles.insert(r.cycle);
+  }
+  EXPECT_EQ(*cycles.rbegin(), 1200);
+  EXPECT_GT(cycles.size(), 1100u);
+  EXPECT_LT(fewer.drive.ranges.size(), own.drive.ranges.size() / 3);
+  ASSERT_EQ(fewer.truth.size(), own.truth.size());
+  for (std::size_t i = 0; i < own.truth.size(); ++i) {
+    EXPECT_EQ(fewer.truth[i].x_m, own.truth[i].x_m);
+    EXPECT_EQ(fewer.truth[i].y_m, own.truth[i].y_m);
+  }
+  ASSERT_EQ(fewer.site.transponders.size(), own.site.transponders.size());
+  for (std::size_t i = 0; i < own.site.transponders.size(); ++i) {
+    EXPECT_EQ(fewer.site.transponders[i].x_m, own.site.transponders[i].x_m);
+    EXPECT_EQ(fewer.site.transponders[i].y_m, own.site.transponders[i].y_m);
+  }
+  // The antenna covers the whole route: the last cycle is where the own drive's last one is.
+  ASSERT_FALSE(fewer.truth_trajectory.empty());
+  const TruePosition& end_fewer = fewer.truth_trajectory.back();
+  const TruePosition& end_own = own.truth_trajectory.back();
+  EXPECT_LT(std::hypot(end_fewer.x_m - end_own.x_m, end_fewer.y_m - end_own.y_m), 1.0);
 }
 
 }  // namespace
