@@ -125,8 +125,8 @@ std::vector<Block> candidate_blocks(const Problem& problem, const Visibility& vi
       block.transponders.push_back(static_cast<int>((key >> (16 * i)) & 0xffff));
     }
     // Only the cycles of the block's least seen transponder can see all four: scanning
-    // those, not the whole drive, keeps the candidates linear in the drive (150 scans of
-    // 200 000 cycles were a tenth of the port's block stage).
+    // those, not the whole drive once per candidate, keeps the candidates linear in the
+    // drive.
     int rarest = block.transponders[0];
     for (int t : block.transponders) {
       mark[t] = 1;
@@ -445,7 +445,8 @@ LmResult refine(const Problem& problem, const State& shape, const std::vector<ch
   const ActiveSet active = gauge_active_set(problem, shape, allowed, gauge);
   // The dense reduced system is sized by all the site's transponders, located or not: while
   // the port's growth had fewer than 300 located, every iteration factorised 1208 x 1208
-  // (44 % of its whole solve). Dense only where the whole site is small.
+  // (44 % of the instructions of the port route's solve in 20 000 cycles). Dense only where
+  // the whole site is small.
   constexpr int kDenseLimit = 600;
   const bool small_site = 2 * problem.num_transponders() <= kDenseLimit;
   SchurSolver solver(problem, active,
@@ -1165,8 +1166,8 @@ class Grower {
   // it elsewhere: when a position that sees it was relocated, or its anchors
   // changed by a tenth. The joint refinement between passes moves everything a
   // little, which moves no minimum of its ranges far; locating every
-  // transponder from its thousand positions in every pass was a quarter of the
-  // loop's whole solve.
+  // transponder from its thousand positions in every pass cost 0.8 G of the
+  // loop's 16 G instructions.
   void polish(int max_passes) {
     const int p = problem_.num_transponders();
     std::vector<char> relocate(p, 1);
