@@ -100,14 +100,13 @@ INSTANTIATE_TEST_SUITE_P(Hall, RealWorldTest,
                          case_name);
 INSTANTIATE_TEST_SUITE_P(Seed, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kSeed),
-                                            ::testing::Values(1, 3)),
+                                            ::testing::Values(1, 3, 4)),
                          case_name);
 // hall 2, 3: 1.47x and 1.87x the bound (hall 3 max 4.1 cm); seed 2: the
-// first pass finds no start; seeds 4, 5: refused as inconsistent.
+// first pass finds no start; seed 5: refused as inconsistent (a wrong scale).
 INSTANTIATE_TEST_SUITE_P(DISABLED_HallSeedShort, RealWorldTest,
                          ::testing::Values(Case{SiteKind::kHall, 2}, Case{SiteKind::kHall, 3},
-                                           Case{SiteKind::kSeed, 2}, Case{SiteKind::kSeed, 4},
-                                           Case{SiteKind::kSeed, 5}),
+                                           Case{SiteKind::kSeed, 2}, Case{SiteKind::kSeed, 5}),
                          case_name);
 // loop: refused (seeds 1, 2) or about 2x the bound (seed 3).
 INSTANTIATE_TEST_SUITE_P(DISABLED_Loop, RealWorldTest,

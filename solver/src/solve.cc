@@ -779,7 +779,14 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
     };
     // A first reconstruction on ranges 0.2 m long may itself be off, and so
     // its calibration: passes repeat until the calibration settles.
-    constexpr int kMaxPasses = 3;
+    constexpr int kMaxPasses = 4;
+    // The scale joins once the offset alone has settled (within 2 cm of the
+    // previous pass), not on the second pass whatever the offset did: from a
+    // reconstruction still distorted by the offset the joint estimate leads
+    // the passes to a worse reconstruction (seed 4 with every effect: 2 % of
+    // its cycles unexplained, refused; joined late it converges). One pass
+    // more than before, for the pass on the offset alone.
+    bool scale_joined = !site.range_scale || site.range_offset == RangeOffsetModel::kNone;
     for (int pass = 0; pass < kMaxPasses; ++pass) {
       // Only a consistent reconstruction knows the drive well enough to move
       // ranges along it; before that the series curve's alignment stands.
@@ -792,22 +799,36 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
         // From a first reconstruction on uncorrected ranges the scale, weakly
         // observed on a small site (a similarity of the geometry nearly
         // absorbs it), can land in a wrong minimum: the offset, the larger
-        // error, is taken out first and the scale joins from the second pass.
+        // error, is taken out first and the scale joins when it has settled.
         Site first_site = site;
-        if (pass == 0 && site.range_offset != RangeOffsetModel::kNone) {
+        if (!scale_joined && site.range_offset != RangeOffsetModel::kNone) {
           first_site.range_scale = false;
         }
         internal::State first = chosen.state;
-        estimate = internal::estimate_range_calibration(raw, first_site, chosen.allowed, loss,
-                                                        &first, &calibration);
+        // Over every range but the multipath ones, with the robust loss, not
+        // over the ranges the residual test kept: on miscalibrated ranges it
+        // kept those that fit the reconstruction, and they pull the
+        // calibration toward it (seed 5: from the true geometry and
+        // calibration, on the ranges its solve kept, the joint estimate
+        // slides from scale 1.002 to 0.994; on all of them it stays).
+        std::vector<char> unfiltered(raw.num_obs(), 1);
+        for (int o = 0; o < raw.num_obs(); ++o) {
+          unfiltered[o] = raw.multipath[o] != 0 ? 0 : 1;
+        }
+        estimate = internal::estimate_range_calibration(raw, first_site, unfiltered, loss, &first,
+                                                        &calibration);
         refuse_if_unobservable();
       }
       double change = std::abs(calibration.scale - before.scale) * 100.0;
       for (std::size_t t = 0; t < calibration.offset_m.size(); ++t) {
         change = std::max(change, std::abs(calibration.offset_m[t] - before.offset_m[t]));
       }
-      const bool settled =
-          pass > 0 && change < 0.01 && chosen.summary.termination == TerminationType::kConvergence;
+      const bool all_estimated = scale_joined;
+      if (!scale_joined && pass > 0 && change < 0.02) {
+        scale_joined = true;
+      }
+      const bool settled = all_estimated && pass > 0 && change < 0.01 &&
+                           chosen.summary.termination == TerminationType::kConvergence;
       const bool moved =
           series.polled_within_cycle && chosen.summary.termination == TerminationType::kConvergence;
       if ((settled || !calibrate) && !moved) {
