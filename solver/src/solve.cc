@@ -835,8 +835,14 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
         break;  // nothing new to run the pipeline on
       }
       problem = internal::corrected_problem(raw, calibration);
-      Attempt again = run_attempts(problem, site, options, progress,
-                                   "second pass: ", test_residual_structure, &start_seconds);
+      // Ranges with the scale still in them leave structured residuals in a
+      // right geometry too (as on the first pass): the structure is tested
+      // once the scale has been estimated, not on a pass on the offset
+      // alone, whose attempts it would all refuse (hall 5: six pipeline runs
+      // instead of two).
+      Attempt again =
+          run_attempts(problem, site, options, progress,
+                       "second pass: ", test_residual_structure && all_estimated, &start_seconds);
       if (!has_state(problem, again)) {
         chosen = std::move(again);
         break;
