@@ -20,6 +20,7 @@
 #include "problem.h"
 #include "range_calibration.h"
 #include "range_series.h"
+#include "reflection_test.h"
 #include "start_values.h"
 #include "uncertainty.h"
 
@@ -92,30 +93,34 @@ internal::LmResult run_refinement(const Problem& problem, const SolveOptions& op
   return internal::levenberg_marquardt(problem, active, range_objective, solver, lm, state);
 }
 
-// Residual test: ranges far from the fitted geometry (multipath, gross errors)
-// are rejected. The scale is the larger of the stated sigma and a robust
-// estimate, so a site with a pessimistic sigma is not over-pruned either.
-int reject_outliers(const Problem& problem, const State& state, double sigma, double reject_sigmas,
-                    std::vector<char>* allowed) {
+// The larger of the stated sigma and a robust estimate from the allowed ranges' residuals.
+double residual_sigma(const Problem& problem, const State& state, double sigma,
+                      const std::vector<char>& allowed) {
   std::vector<double> residuals;
   for (int k = 0; k < problem.num_cycles(); ++k) {
     if (state.position_active[k] == 0) {
       continue;
     }
     for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      if ((*allowed)[o] != 0 && state.transponder_active[problem.obs[o].transponder] != 0) {
+      if (allowed[o] != 0 && state.transponder_active[problem.obs[o].transponder] != 0) {
         residuals.push_back(std::abs(internal::predicted_range(problem, state, problem.obs[o], k) -
                                      problem.obs[o].range_m));
       }
     }
   }
   if (residuals.empty()) {
-    return 0;
+    return sigma;
   }
-  std::vector<double> sorted = residuals;
-  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
-  const double robust_sigma = 1.4826 * sorted[sorted.size() / 2];
-  const double limit = reject_sigmas * std::max(sigma, robust_sigma);
+  std::nth_element(residuals.begin(), residuals.begin() + residuals.size() / 2, residuals.end());
+  return std::max(sigma, 1.4826 * residuals[residuals.size() / 2]);
+}
+
+// Residual test: ranges far from the fitted geometry (multipath, gross errors)
+// are rejected. The scale is the larger of the stated sigma and a robust
+// estimate, so a site with a pessimistic sigma is not over-pruned either.
+int reject_outliers(const Problem& problem, const State& state, double sigma, double reject_sigmas,
+                    std::vector<char>* allowed) {
+  const double limit = reject_sigmas * residual_sigma(problem, state, sigma, *allowed);
   int rejected = 0;
   for (int k = 0; k < problem.num_cycles(); ++k) {
     if (state.position_active[k] == 0) {
@@ -407,6 +412,21 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     constexpr double kMisplacedCycleShare = 0.25;
     if (internal::relocate_mostly_rejected_positions(problem, &allowed, kMisplacedCycleShare,
                                                      flip_scale, &state) > 0) {
+      screen();
+      summary.ranges_rejected =
+          reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
+    }
+    // Reflections only lengthen a range: a cycle placed where a reflection
+    // fits and a clean range does not is placed again, then the whole
+    // screened and tested again, until no cycle moves.
+    internal::ReflectionTestOptions reflection;
+    reflection.long_sigmas = options.reject_sigmas;
+    constexpr int kReflectionRounds = 3;
+    for (int round = 0; round < kReflectionRounds; ++round) {
+      reflection.sigma_m = residual_sigma(problem, state, sigma, allowed);
+      if (internal::place_cycles_one_sided(problem, reflection, &allowed, &state) == 0) {
+        break;
+      }
       screen();
       summary.ranges_rejected =
           reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);

@@ -1,0 +1,167 @@
+#include "reflection_test.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+
+namespace lprcal::internal {
+
+double one_sided_score(double residual_m, double sigma_m, double long_sigmas, double short_sigmas) {
+  const double z = residual_m / sigma_m;
+  const double cap = residual_m > 0.0 ? long_sigmas : short_sigmas;
+  return 0.5 * std::min(z * z, cap * cap);
+}
+
+namespace {
+
+struct Ranged {
+  int obs = 0;
+  Vec2 transponder;
+  double dz = 0.0;
+  double range_m = 0.0;
+};
+
+double residual(const Ranged& r, const Vec2& point) {
+  const Vec2 d = point - r.transponder;
+  return r.range_m - std::sqrt(d.squaredNorm() + r.dz * r.dz);
+}
+
+// Plain least squares of the point on the ranges with use[i] != 0, by
+// Gauss-Newton from `point` (already close: the cycle's located position).
+bool fit_point(const std::vector<Ranged>& ranged, const std::vector<char>& use, Vec2* point) {
+  constexpr int kIterations = 8;
+  for (int iteration = 0; iteration < kIterations; ++iteration) {
+    Mat2 normal = Mat2::Zero();
+    Vec2 rhs = Vec2::Zero();
+    for (std::size_t i = 0; i < ranged.size(); ++i) {
+      if (use[i] == 0) {
+        continue;
+      }
+      const Vec2 d = *point - ranged[i].transponder;
+      const double predicted = std::sqrt(d.squaredNorm() + ranged[i].dz * ranged[i].dz);
+      if (!(predicted > 1e-9)) {
+        return false;
+      }
+      const Vec2 gradient = d / predicted;
+      normal += gradient * gradient.transpose();
+      rhs += gradient * (ranged[i].range_m - predicted);
+    }
+    const Eigen::LDLT<Mat2> ldlt(normal);
+    if (ldlt.info() != Eigen::Success || !(ldlt.rcond() > 1e-8)) {
+      return false;
+    }
+    const Vec2 step = ldlt.solve(rhs);
+    if (!step.allFinite()) {
+      return false;
+    }
+    *point += step;
+    if (step.norm() < 1e-7) {
+      break;
+    }
+  }
+  return point->allFinite();
+}
+
+}  // namespace
+
+int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& options,
+                           std::vector<char>* allowed, State* state) {
+  const double sigma = options.sigma_m;
+  auto score_of = [&](const std::vector<Ranged>& ranged, const Vec2& point) {
+    double score = 0.0;
+    for (const Ranged& r : ranged) {
+      score +=
+          one_sided_score(residual(r, point), sigma, options.long_sigmas, options.short_sigmas);
+    }
+    return score;
+  };
+  auto explained = [&](const Ranged& r, const Vec2& point) {
+    const double e = residual(r, point) / sigma;
+    return e <= options.long_sigmas && e >= -options.short_sigmas;
+  };
+  int moved = 0;
+  std::vector<Ranged> ranged;
+  std::vector<char> use;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (state->position_active[k] == 0) {
+      continue;
+    }
+    ranged.clear();
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      const int t = problem.obs[o].transponder;
+      if (state->transponder_active[t] != 0 && problem.multipath[o] == 0) {
+        ranged.push_back(
+            Ranged{o, state->transponder[t], problem.height_difference[t], problem.obs[o].range_m});
+      }
+    }
+    const int n = static_cast<int>(ranged.size());
+    // Leaving a range out must leave the point overdetermined.
+    if (n < 4) {
+      continue;
+    }
+    const Vec2 current = state->position[k];
+    const double current_score = score_of(ranged, current);
+    double best_score = current_score;
+    Vec2 best = current;
+    // Each subset is refitted on what it explains (twice), so one left-out
+    // reflection can take a second, or a clean range come back.
+    auto try_without = [&](int left_out_a, int left_out_b) {
+      use.assign(ranged.size(), 1);
+      if (left_out_a < 0) {
+        for (std::size_t i = 0; i < ranged.size(); ++i) {
+          use[i] = explained(ranged[i], current) ? 1 : 0;
+        }
+      } else {
+        use[static_cast<std::size_t>(left_out_a)] = 0;
+      }
+      if (left_out_b >= 0) {
+        use[static_cast<std::size_t>(left_out_b)] = 0;
+      }
+      Vec2 point = current;
+      for (int round = 0; round < 2; ++round) {
+        if (!fit_point(ranged, use, &point)) {
+          return;
+        }
+        int kept = 0;
+        for (std::size_t i = 0; i < ranged.size(); ++i) {
+          use[i] = explained(ranged[i], point) ? 1 : 0;
+          kept += use[i];
+        }
+        if (kept < 3) {
+          return;
+        }
+      }
+      const double score = score_of(ranged, point);
+      if (score < best_score) {
+        best_score = score;
+        best = point;
+      }
+    };
+    try_without(-1, -1);  // the refit on what the placement explains
+    for (int a = 0; a < n; ++a) {
+      try_without(a, -1);
+      for (int b = a + 1; b < n && n >= 5; ++b) {
+        try_without(a, b);
+      }
+    }
+    // Moved only where the better placement lies off the noise of this one
+    // and explains other ranges than the allowed ones: a refit of the same
+    // ranges is the refinement's work.
+    bool changes = false;
+    for (const Ranged& r : ranged) {
+      changes = changes || (explained(r, best) != ((*allowed)[r.obs] != 0));
+    }
+    if (best_score >= current_score - options.min_gain || !changes ||
+        (best - current).norm() <= sigma) {
+      continue;
+    }
+    state->position[k] = best;
+    for (const Ranged& r : ranged) {
+      (*allowed)[r.obs] = explained(r, best) ? 1 : 0;
+    }
+    ++moved;
+  }
+  return moved;
+}
+
+}  // namespace lprcal::internal

@@ -1,0 +1,109 @@
+// The one-sided reflection test per cycle (solver/src/reflection_test.h).
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <vector>
+
+#include "lprcal/simulate.h"
+#include "problem.h"
+#include "reflection_test.h"
+#include "support/test_support.h"
+
+namespace lprcal {
+namespace {
+
+TEST(OneSidedScore, ALongRangeCostsLessThanAShortOneAndNoiseCostsItsSquare) {
+  const double sigma = 0.03;
+  EXPECT_DOUBLE_EQ(internal::one_sided_score(0.03, sigma, 4.0, 6.0), 0.5);
+  EXPECT_DOUBLE_EQ(internal::one_sided_score(-0.03, sigma, 4.0, 6.0), 0.5);
+  EXPECT_DOUBLE_EQ(internal::one_sided_score(0.6, sigma, 4.0, 6.0), 8.0);
+  EXPECT_DOUBLE_EQ(internal::one_sided_score(-0.6, sigma, 4.0, 6.0), 18.0);
+  EXPECT_LT(internal::one_sided_score(2.0, sigma, 4.0, 6.0),
+            internal::one_sided_score(-2.0, sigma, 4.0, 6.0));
+}
+
+// Least-squares point on the listed ranges of cycle k, from `start`.
+internal::Vec2 least_squares_point(const internal::Problem& problem, const internal::State& state,
+                                   int k, const std::vector<char>& use, internal::Vec2 start) {
+  for (int iteration = 0; iteration < 20; ++iteration) {
+    internal::Mat2 normal = internal::Mat2::Zero();
+    internal::Vec2 rhs = internal::Vec2::Zero();
+    internal::State at = state;
+    at.position[k] = start;
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      if (use[o] == 0) {
+        continue;
+      }
+      const double predicted = internal::predicted_range(problem, at, problem.obs[o], k);
+      const internal::Vec2 gradient =
+          (start - state.transponder[problem.obs[o].transponder]) / predicted;
+      normal += gradient * gradient.transpose();
+      rhs += gradient * (problem.obs[o].range_m - predicted);
+    }
+    start += normal.ldlt().solve(rhs);
+  }
+  return start;
+}
+
+// A cycle with a reflection among its ranges, placed where all its ranges
+// fit best together (the reflection pulls it off), is placed again without
+// the reflection; cycles the noise alone explains stay where they are.
+TEST(PlaceCyclesOneSided, TakesTheReflectionOutAndLeavesCleanCyclesAlone) {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 2;
+  ASSERT_TRUE(apply_effects("clean", &options));
+  const Simulation simulation = simulate(options);
+  internal::Problem problem = internal::build_problem(simulation.drive, simulation.site);
+  internal::State state = testing::true_state(problem, simulation);
+  const double sigma = simulation.site.range_sigma_m;
+
+  internal::ReflectionTestOptions reflection;
+  reflection.sigma_m = sigma;
+  {
+    std::vector<char> allowed(problem.num_obs(), 1);
+    internal::State at_truth = state;
+    const int moved = internal::place_cycles_one_sided(problem, reflection, &allowed, &at_truth);
+    EXPECT_LE(moved, problem.num_cycles() / 100)
+        << "of " << problem.num_cycles() << " clean cycles";
+  }
+
+  // Every tenth cycle with six ranges or more: its first range 0.6 m long.
+  std::vector<int> reflected_cycles;
+  std::vector<char> allowed(problem.num_obs(), 1);
+  std::vector<internal::Vec2> clean_fit(problem.num_cycles());
+  for (int k = 0; k < problem.num_cycles(); k += 10) {
+    const int first = problem.cycle_begin[k];
+    if (problem.cycle_begin[k + 1] - first < 6) {
+      continue;
+    }
+    std::vector<char> use(problem.num_obs(), 0);
+    for (int o = first + 1; o < problem.cycle_begin[k + 1]; ++o) {
+      use[o] = 1;
+    }
+    clean_fit[k] = least_squares_point(problem, state, k, use, state.position[k]);
+    problem.obs[first].range_m += 0.6;
+    use[first] = 1;
+    state.position[k] = least_squares_point(problem, state, k, use, state.position[k]);
+    reflected_cycles.push_back(k);
+  }
+  ASSERT_GE(reflected_cycles.size(), 50u);
+  internal::place_cycles_one_sided(problem, reflection, &allowed, &state);
+  int placed_back = 0;
+  for (int k : reflected_cycles) {
+    const int first = problem.cycle_begin[k];
+    bool clean_allowed = true;
+    for (int o = first + 1; o < problem.cycle_begin[k + 1]; ++o) {
+      clean_allowed = clean_allowed && allowed[o] != 0;
+    }
+    placed_back +=
+        (state.position[k] - clean_fit[k]).norm() < 1e-4 && allowed[first] == 0 && clean_allowed;
+  }
+  EXPECT_GE(placed_back, static_cast<int>(0.95 * static_cast<double>(reflected_cycles.size())))
+      << "of " << reflected_cycles.size();
+}
+
+}  // namespace
+}  // namespace lprcal
