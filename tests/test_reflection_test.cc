@@ -49,7 +49,8 @@ internal::Vec2 least_squares_point(const internal::Problem& problem, const inter
 
 // A cycle with a reflection among its ranges, placed where all its ranges
 // fit best together (the reflection pulls it off), is placed again without
-// the reflection; cycles the noise alone explains stay where they are.
+// the reflection; cycles the noise alone explains stay where they are. The
+// neighbours' line is the drive's: it has the say where the ranges tie.
 TEST(PlaceCyclesOneSided, TakesTheReflectionOutAndLeavesCleanCyclesAlone) {
   SimulationOptions options;
   options.kind = SiteKind::kHall;
@@ -60,6 +61,14 @@ TEST(PlaceCyclesOneSided, TakesTheReflectionOutAndLeavesCleanCyclesAlone) {
   internal::State state = testing::true_state(problem, simulation);
   const double sigma = simulation.site.range_sigma_m;
 
+  // Each cycle where its ranges put it, as a solve would (the truth lies
+  // off that by the noise).
+  std::vector<char> all(problem.num_obs(), 1);
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (problem.cycle_begin[k + 1] - problem.cycle_begin[k] >= 3) {
+      state.position[k] = least_squares_point(problem, state, k, all, state.position[k]);
+    }
+  }
   internal::ReflectionTestOptions reflection;
   reflection.sigma_m = sigma;
   {

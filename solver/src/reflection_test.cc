@@ -62,6 +62,52 @@ bool fit_point(const std::vector<Ranged>& ranged, const std::vector<char>& use, 
   return point->allFinite();
 }
 
+// Where the drive puts cycle k by its neighbours alone: a straight line
+// through up to three located cycles each side within two seconds, at the
+// cycle's instant. NaN where the neighbours do not say.
+Vec2 predicted_by_neighbours(const Problem& problem, const State& state, int k) {
+  constexpr double kWindow = 2.0;
+  constexpr int kSide = 3;
+  const Vec2 none(std::nan(""), std::nan(""));
+  const double t0 = problem.cycle_time[k];
+  if (!std::isfinite(t0)) {
+    return none;
+  }
+  double sw = 0.0;
+  double st = 0.0;
+  double stt = 0.0;
+  Vec2 sp = Vec2::Zero();
+  Vec2 stp = Vec2::Zero();
+  int sides[2] = {0, 0};
+  auto add = [&](int j) {
+    const double u = problem.cycle_time[j] - t0;
+    sw += 1.0;
+    st += u;
+    stt += u * u;
+    sp += state.position[j];
+    stp += u * state.position[j];
+  };
+  for (int j = k - 1; j >= 0 && sides[0] < kSide && t0 - problem.cycle_time[j] <= kWindow; --j) {
+    if (state.position_active[j] != 0) {
+      add(j);
+      ++sides[0];
+    }
+  }
+  for (int j = k + 1;
+       j < problem.num_cycles() && sides[1] < kSide && problem.cycle_time[j] - t0 <= kWindow; ++j) {
+    if (state.position_active[j] != 0) {
+      add(j);
+      ++sides[1];
+    }
+  }
+  const double denominator = sw * stt - st * st;
+  if (sides[0] == 0 || sides[1] == 0 || !(denominator > 1e-12)) {
+    return none;
+  }
+  // The line's value at u = 0.
+  return (stt * sp - st * stp) / denominator;
+}
+
 }  // namespace
 
 int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& options,
@@ -78,6 +124,32 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
   auto explained = [&](const Ranged& r, const Vec2& point) {
     const double e = residual(r, point) / sigma;
     return e <= options.long_sigmas && e >= -options.short_sigmas;
+  };
+  // The drive is smooth: a placement off the line of its neighbours costs
+  // as a range off its geometry does, at the scatter of the neighbours'
+  // prediction (robust over all cycles), capped as a reflection is (the
+  // neighbours may be misplaced themselves).
+  std::vector<Vec2> predicted(static_cast<std::size_t>(problem.num_cycles()));
+  std::vector<double> deviations;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    predicted[k] = predicted_by_neighbours(problem, *state, k);
+    if (state->position_active[k] != 0 && predicted[k].allFinite()) {
+      deviations.push_back((state->position[k] - predicted[k]).norm());
+    }
+  }
+  double scatter = 0.0;
+  if (deviations.size() >= 10) {
+    std::nth_element(deviations.begin(), deviations.begin() + deviations.size() / 2,
+                     deviations.end());
+    // The median of a 2-D normal's norm is 1.177 of its per-axis sigma.
+    scatter = std::max(deviations[deviations.size() / 2] / 1.177, 0.1 * sigma);
+  }
+  auto motion_score = [&](int k, const Vec2& point) {
+    if (!(scatter > 0.0) || !predicted[k].allFinite()) {
+      return 0.0;
+    }
+    const double z = (point - predicted[k]).norm() / scatter;
+    return 0.5 * std::min(z * z, options.long_sigmas * options.long_sigmas);
   };
   int moved = 0;
   std::vector<Ranged> ranged;
@@ -100,11 +172,12 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
       continue;
     }
     const Vec2 current = state->position[k];
-    const double current_score = score_of(ranged, current);
+    const double current_score = score_of(ranged, current) + motion_score(k, current);
     double best_score = current_score;
     Vec2 best = current;
     // Each subset is refitted on what it explains (twice), so one left-out
-    // reflection can take a second, or a clean range come back.
+    // reflection can take a second, or a clean range come back, and the
+    // placement is the fit of its explained ranges.
     auto try_without = [&](int left_out_a, int left_out_b) {
       use.assign(ranged.size(), 1);
       if (left_out_a < 0) {
@@ -131,7 +204,11 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
           return;
         }
       }
-      const double score = score_of(ranged, point);
+      // The placement is the fit of what it explains.
+      if (!fit_point(ranged, use, &point)) {
+        return;
+      }
+      const double score = score_of(ranged, point) + motion_score(k, point);
       if (score < best_score) {
         best_score = score;
         best = point;
