@@ -73,15 +73,16 @@ TEST_P(RealWorldTest, WithinTheBoundAndThreeCentimetresAndTheCalibrationRecovere
   EXPECT_LE(std::abs(scale->value - 1.002), 3.0 * scale->sigma)
       << "scale " << scale->value << " +- " << scale->sigma;
   EXPECT_NE(survey.summary.one_line().find("range offset"), std::string::npos);
-  // The figures of docs/solver.md.
+  // The figures of docs/solver.md, with what the best estimator reaches on this noise draw.
+  const testing::SurveyErrors oracle = testing::clean_range_oracle(options);
   std::printf(
       "[figures] %s seed %d: rms %.4f m, bound %.4f m, ratio %.2f, max %.4f m; offset "
       "%.4f +- %.4f m, scale %.6f +- %.6f; multipath before the solve %d, rejected %d of "
-      "%d ranges\n",
+      "%d ranges; clean-range oracle rms %.4f m (ratio %.2f), max %.4f m\n",
       to_string(options.kind), std::get<1>(GetParam()), errors.rms_m, bound.rms_m,
       errors.rms_m / bound.rms_m, errors.max_m, offset->value, offset->sigma, scale->value,
       scale->sigma, survey.summary.ranges_multipath, survey.summary.ranges_rejected,
-      survey.summary.ranges_total);
+      survey.summary.ranges_total, oracle.rms_m, oracle.rms_m / bound.rms_m, oracle.max_m);
   RecordProperty("rms_over_bound", std::to_string(errors.rms_m / bound.rms_m));
 }
 
@@ -114,6 +115,39 @@ INSTANTIATE_TEST_SUITE_P(DISABLED_Loop, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kLoop),
                                             ::testing::Range(1, 6)),
                          case_name);
+
+// What the multipath filtering must earn, measured where the bound cannot
+// be: on hall seeds 2 and 3 even the joint least-squares estimate on exactly
+// the clean ranges, from the truth, is 1.28x and 1.71x the bound (hall 3:
+// 3.75 cm max), so issue 3's 1.3x is out of any estimator's reach on these
+// noise draws. The solve from no start values, through multipath, gross
+// errors, polling and the calibration, comes within 10 % of that estimate
+// (before the one-sided reflection test hall 2 was 15 % above it).
+class CleanRangeOracleTest : public ::testing::TestWithParam<int> {};
+
+TEST_P(CleanRangeOracleTest, TheSolveIsWithinTenPercentOfTheCleanRangeEstimate) {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = static_cast<std::uint64_t>(GetParam());
+  ASSERT_TRUE(apply_effects("real", &options));
+  const Simulation simulation = simulate(options);
+  const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
+  ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence) << survey.summary.one_line();
+  const testing::SurveyErrors errors = testing::survey_errors(survey, simulation);
+  const testing::SurveyErrors oracle = testing::clean_range_oracle(options);
+  ASSERT_GT(oracle.compared, 0);
+  EXPECT_EQ(errors.missing, 0);
+  EXPECT_LE(errors.rms_m, 1.1 * oracle.rms_m)
+      << "rms " << errors.rms_m << " m, clean-range estimate " << oracle.rms_m << " m";
+  EXPECT_LE(errors.max_m, 1.1 * oracle.max_m)
+      << "max " << errors.max_m << " m, clean-range estimate " << oracle.max_m << " m";
+  std::printf(
+      "[figures] hall seed %d: solve rms %.4f m max %.4f m; clean-range estimate rms "
+      "%.4f m max %.4f m\n",
+      GetParam(), errors.rms_m, errors.max_m, oracle.rms_m, oracle.max_m);
+}
+
+INSTANTIATE_TEST_SUITE_P(Hall, CleanRangeOracleTest, ::testing::Values(2, 3));
 
 }  // namespace
 }  // namespace lprcal

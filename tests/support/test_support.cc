@@ -1,5 +1,6 @@
 #include "support/test_support.h"
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 
@@ -120,6 +121,48 @@ CramerRaoBound cramer_rao_bound_calibrated(const SimulationOptions& options) {
   }
   bound.rms_m = count > 0 ? std::sqrt(sum / count) : 0.0;
   return bound;
+}
+
+SurveyErrors clean_range_oracle(const SimulationOptions& options) {
+  SimulationOptions at_instant = options;
+  at_instant.poll_share = 0.0;
+  const Simulation simulation = simulate(at_instant);
+  const internal::Problem problem = internal::build_problem(simulation.drive, simulation.site);
+  const internal::State truth = true_state(problem, simulation);
+  internal::State state = truth;
+  std::vector<char> clean(problem.num_obs(), 0);
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    int count = 0;
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      const double model =
+          options.range_scale * internal::predicted_range(problem, truth, problem.obs[o], k) +
+          options.range_offset_m;
+      clean[o] = std::abs(problem.obs[o].range_m - model) <= 5.0 * options.range_sigma_m ? 1 : 0;
+      count += clean[o];
+    }
+    state.position_active[k] = count >= 3 ? 1 : 0;
+  }
+  internal::RangeCalibration calibration = internal::RangeCalibration::identity(problem);
+  for (double& offset : calibration.offset_m) {
+    offset = options.range_offset_m;
+  }
+  calibration.scale = options.range_scale;
+  internal::estimate_range_calibration(problem, simulation.site, clean,
+                                       internal::RobustLoss{Loss::kNone, 1.0}, &state,
+                                       &calibration);
+  SurveyErrors errors;
+  double sum = 0.0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (problem.fully_known(t)) {
+      continue;
+    }
+    const double e = (state.transponder[t] - truth.transponder[t]).norm();
+    sum += e * e;
+    errors.max_m = std::max(errors.max_m, e);
+    ++errors.compared;
+  }
+  errors.rms_m = errors.compared > 0 ? std::sqrt(sum / errors.compared) : 0.0;
+  return errors;
 }
 
 SurveyErrors survey_errors(const Survey& survey, const Simulation& simulation) {

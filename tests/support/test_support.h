@@ -42,6 +42,14 @@ struct SurveyErrors {
 };
 SurveyErrors survey_errors(const Survey& survey, const Simulation& simulation);
 
+// The best any estimator can do on this drive's noise draw: the joint
+// least-squares estimate (transponders, positions, the site's offset and
+// scale) on exactly the clean ranges (within 5 sigma of scale * true +
+// offset, as for the bound), from the truth, on the drive simulated without
+// polling. Where even it exceeds a multiple of the bound, the draw, not the
+// solver, is out of it; the solve is measured against it as well.
+SurveyErrors clean_range_oracle(const SimulationOptions& options);
+
 // A typo in the site file: the last fully known transponder's x moved by
 // `metres`, its entry said to be on line `line` of "site.toml". Returns it,
 // or nullptr if the site knows no transponder fully.
