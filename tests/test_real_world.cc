@@ -103,14 +103,18 @@ INSTANTIATE_TEST_SUITE_P(Seed, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kSeed),
                                             ::testing::Values(1, 3)),
                          case_name);
-// hall 2, 3: 1.47x and 1.87x the bound (hall 3 max 4.1 cm); seed 2: the
-// first pass finds no start; seeds 4, 5: refused as inconsistent.
+// hall 2, 3: 1.32x and 1.86x the bound (hall 3 max 4.0 cm), where the
+// clean-range oracle itself is 1.28x and 1.71x (CleanRangeOracleTest holds
+// the solve to it); seed 2: the first pass finds no start; seeds 4, 5:
+// refused as inconsistent.
 INSTANTIATE_TEST_SUITE_P(DISABLED_HallSeedShort, RealWorldTest,
                          ::testing::Values(Case{SiteKind::kHall, 2}, Case{SiteKind::kHall, 3},
                                            Case{SiteKind::kSeed, 2}, Case{SiteKind::kSeed, 4},
                                            Case{SiteKind::kSeed, 5}),
                          case_name);
-// loop: refused (seeds 1, 2) or about 2x the bound (seed 3).
+// loop: refused (seeds 1, 2, 4, 5: start values, or cycles unexplained) or
+// 2.0x the bound (seed 3, the oracle 1.95x); the oracle's max exceeds 3 cm on
+// seeds 1, 2, 3, 5 (docs/solver.md).
 INSTANTIATE_TEST_SUITE_P(DISABLED_Loop, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kLoop),
                                             ::testing::Range(1, 6)),
