@@ -418,10 +418,14 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     }
     // Reflections only lengthen a range: a cycle placed where a reflection
     // fits and a clean range does not is placed again, then the whole
-    // screened and tested again, until no cycle moves.
+    // screened and tested again, until no cycle moves. Not over priors: a
+    // prior held wrong (a moved transponder) makes its ranges look like
+    // reflections on one side of it, the cycles are placed to fit the
+    // prior, and the prior check after the solve no longer sees it
+    // (PriorSolve.APriorFarOffTheRangesIsNamed).
     internal::ReflectionTestOptions reflection;
     reflection.long_sigmas = options.reject_sigmas;
-    constexpr int kReflectionRounds = 3;
+    const int kReflectionRounds = has_priors(problem) ? 0 : 3;
     for (int round = 0; round < kReflectionRounds; ++round) {
       reflection.sigma_m = residual_sigma(problem, state, sigma, allowed);
       if (internal::place_cycles_one_sided(problem, reflection, &allowed, &state) == 0) {
