@@ -1,0 +1,244 @@
+#include "reflection_test.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+
+namespace lprcal::internal {
+
+double one_sided_score(double residual_m, double sigma_m, double long_sigmas, double short_sigmas) {
+  const double z = residual_m / sigma_m;
+  const double cap = residual_m > 0.0 ? long_sigmas : short_sigmas;
+  return 0.5 * std::min(z * z, cap * cap);
+}
+
+namespace {
+
+struct Ranged {
+  int obs = 0;
+  Vec2 transponder;
+  double dz = 0.0;
+  double range_m = 0.0;
+};
+
+double residual(const Ranged& r, const Vec2& point) {
+  const Vec2 d = point - r.transponder;
+  return r.range_m - std::sqrt(d.squaredNorm() + r.dz * r.dz);
+}
+
+// Plain least squares of the point on the ranges with use[i] != 0, by
+// Gauss-Newton from `point` (already close: the cycle's located position).
+bool fit_point(const std::vector<Ranged>& ranged, const std::vector<char>& use, Vec2* point) {
+  constexpr int kIterations = 8;
+  for (int iteration = 0; iteration < kIterations; ++iteration) {
+    Mat2 normal = Mat2::Zero();
+    Vec2 rhs = Vec2::Zero();
+    for (std::size_t i = 0; i < ranged.size(); ++i) {
+      if (use[i] == 0) {
+        continue;
+      }
+      const Vec2 d = *point - ranged[i].transponder;
+      const double predicted = std::sqrt(d.squaredNorm() + ranged[i].dz * ranged[i].dz);
+      if (!(predicted > 1e-9)) {
+        return false;
+      }
+      const Vec2 gradient = d / predicted;
+      normal += gradient * gradient.transpose();
+      rhs += gradient * (ranged[i].range_m - predicted);
+    }
+    const Eigen::LDLT<Mat2> ldlt(normal);
+    if (ldlt.info() != Eigen::Success || !(ldlt.rcond() > 1e-8)) {
+      return false;
+    }
+    const Vec2 step = ldlt.solve(rhs);
+    if (!step.allFinite()) {
+      return false;
+    }
+    *point += step;
+    if (step.norm() < 1e-7) {
+      break;
+    }
+  }
+  return point->allFinite();
+}
+
+// Where the drive puts cycle k by its neighbours alone: a straight line
+// through up to three located cycles each side within two seconds, at the
+// cycle's instant. NaN where the neighbours do not say.
+Vec2 predicted_by_neighbours(const Problem& problem, const State& state, int k) {
+  constexpr double kWindow = 2.0;
+  constexpr int kSide = 3;
+  const Vec2 none(std::nan(""), std::nan(""));
+  const double t0 = problem.cycle_time[k];
+  if (!std::isfinite(t0)) {
+    return none;
+  }
+  double sw = 0.0;
+  double st = 0.0;
+  double stt = 0.0;
+  Vec2 sp = Vec2::Zero();
+  Vec2 stp = Vec2::Zero();
+  int sides[2] = {0, 0};
+  auto add = [&](int j) {
+    const double u = problem.cycle_time[j] - t0;
+    sw += 1.0;
+    st += u;
+    stt += u * u;
+    sp += state.position[j];
+    stp += u * state.position[j];
+  };
+  for (int j = k - 1; j >= 0 && sides[0] < kSide && t0 - problem.cycle_time[j] <= kWindow; --j) {
+    if (state.position_active[j] != 0) {
+      add(j);
+      ++sides[0];
+    }
+  }
+  for (int j = k + 1;
+       j < problem.num_cycles() && sides[1] < kSide && problem.cycle_time[j] - t0 <= kWindow; ++j) {
+    if (state.position_active[j] != 0) {
+      add(j);
+      ++sides[1];
+    }
+  }
+  const double denominator = sw * stt - st * st;
+  if (sides[0] == 0 || sides[1] == 0 || !(denominator > 1e-12)) {
+    return none;
+  }
+  // The line's value at u = 0.
+  return (stt * sp - st * stp) / denominator;
+}
+
+}  // namespace
+
+int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& options,
+                           std::vector<char>* allowed, State* state) {
+  const double sigma = options.sigma_m;
+  auto score_of = [&](const std::vector<Ranged>& ranged, const Vec2& point) {
+    double score = 0.0;
+    for (const Ranged& r : ranged) {
+      score +=
+          one_sided_score(residual(r, point), sigma, options.long_sigmas, options.short_sigmas);
+    }
+    return score;
+  };
+  auto explained = [&](const Ranged& r, const Vec2& point) {
+    const double e = residual(r, point) / sigma;
+    return e <= options.long_sigmas && e >= -options.short_sigmas;
+  };
+  // The drive is smooth: a placement off the line of its neighbours costs
+  // as a range off its geometry does, at the scatter of the neighbours'
+  // prediction (robust over all cycles), capped as a reflection is (the
+  // neighbours may be misplaced themselves).
+  std::vector<Vec2> predicted(static_cast<std::size_t>(problem.num_cycles()));
+  std::vector<double> deviations;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    predicted[k] = predicted_by_neighbours(problem, *state, k);
+    if (state->position_active[k] != 0 && predicted[k].allFinite()) {
+      deviations.push_back((state->position[k] - predicted[k]).norm());
+    }
+  }
+  double scatter = 0.0;
+  if (deviations.size() >= 10) {
+    std::nth_element(deviations.begin(), deviations.begin() + deviations.size() / 2,
+                     deviations.end());
+    // The median of a 2-D normal's norm is 1.177 of its per-axis sigma.
+    scatter = std::max(deviations[deviations.size() / 2] / 1.177, 0.1 * sigma);
+  }
+  auto motion_score = [&](int k, const Vec2& point) {
+    if (!(scatter > 0.0) || !predicted[k].allFinite()) {
+      return 0.0;
+    }
+    const double z = (point - predicted[k]).norm() / scatter;
+    return 0.5 * std::min(z * z, options.long_sigmas * options.long_sigmas);
+  };
+  int moved = 0;
+  std::vector<Ranged> ranged;
+  std::vector<char> use;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (state->position_active[k] == 0) {
+      continue;
+    }
+    ranged.clear();
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      const int t = problem.obs[o].transponder;
+      if (state->transponder_active[t] != 0 && problem.multipath[o] == 0) {
+        ranged.push_back(
+            Ranged{o, state->transponder[t], problem.height_difference[t], problem.obs[o].range_m});
+      }
+    }
+    const int n = static_cast<int>(ranged.size());
+    // Leaving a range out must leave the point overdetermined.
+    if (n < 4) {
+      continue;
+    }
+    const Vec2 current = state->position[k];
+    const double current_score = score_of(ranged, current) + motion_score(k, current);
+    double best_score = current_score;
+    Vec2 best = current;
+    // Each subset is refitted on what it explains (twice), so one left-out
+    // reflection can take a second, or a clean range come back, and the
+    // placement is the fit of its explained ranges.
+    auto try_without = [&](int left_out_a, int left_out_b) {
+      use.assign(ranged.size(), 1);
+      if (left_out_a < 0) {
+        for (std::size_t i = 0; i < ranged.size(); ++i) {
+          use[i] = explained(ranged[i], current) ? 1 : 0;
+        }
+      } else {
+        use[static_cast<std::size_t>(left_out_a)] = 0;
+      }
+      if (left_out_b >= 0) {
+        use[static_cast<std::size_t>(left_out_b)] = 0;
+      }
+      Vec2 point = current;
+      for (int round = 0; round < 2; ++round) {
+        if (!fit_point(ranged, use, &point)) {
+          return;
+        }
+        int kept = 0;
+        for (std::size_t i = 0; i < ranged.size(); ++i) {
+          use[i] = explained(ranged[i], point) ? 1 : 0;
+          kept += use[i];
+        }
+        if (kept < 3) {
+          return;
+        }
+      }
+      // The placement is the fit of what it explains.
+      if (!fit_point(ranged, use, &point)) {
+        return;
+      }
+      const double score = score_of(ranged, point) + motion_score(k, point);
+      if (score < best_score) {
+        best_score = score;
+        best = point;
+      }
+    };
+    try_without(-1, -1);  // the refit on what the placement explains
+    for (int a = 0; a < n; ++a) {
+      try_without(a, -1);
+      for (int b = a + 1; b < n && n >= 5; ++b) {
+        try_without(a, b);
+      }
+    }
+    // Moved only where the better placement lies off the noise of this one
+    // and explains other ranges than the allowed ones: a refit of the same
+    // ranges is the refinement's work.
+    bool changes = false;
+    for (const Ranged& r : ranged) {
+      changes = changes || (explained(r, best) != ((*allowed)[r.obs] != 0));
+    }
+    if (best_score >= current_score - options.min_gain || !changes ||
+        (best - current).norm() <= sigma) {
+      continue;
+    }
+    state->position[k] = best;
+    for (const Ranged& r : ranged) {
+      (*allowed)[r.obs] = explained(r, best) ? 1 : 0;
+    }
+    ++moved;
+  }
+  return moved;
+}
+
+}  // namespace lprcal::internal
