@@ -172,6 +172,17 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
       continue;
     }
     const Vec2 current = state->position[k];
+    // A cycle whose every range is used and fits within the noise has no
+    // reflection that placed it: the subsets cannot gain, and trying them is
+    // most of this test's cost.
+    bool suspect = false;
+    for (const Ranged& r : ranged) {
+      const double z = residual(r, current) / sigma;
+      suspect = suspect || (*allowed)[r.obs] == 0 || std::abs(z) > options.suspect_sigmas;
+    }
+    if (!suspect) {
+      continue;
+    }
     const double current_score = score_of(ranged, current) + motion_score(k, current);
     double best_score = current_score;
     Vec2 best = current;

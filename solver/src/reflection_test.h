@@ -24,6 +24,8 @@ struct ReflectionTestOptions {
   double long_sigmas = 4.0;   // a longer range is a reflection (the residual test's limit)
   double short_sigmas = 6.0;  // a shorter one is a gross error, rarer: a higher cap
   double min_gain = 2.0;      // score a new placement must gain to be taken
+  // A cycle is tested only if a range of it is not used or is off by more.
+  double suspect_sigmas = 2.0;
 };
 
 // Moves each located cycle whose ranges a subset placement explains better
