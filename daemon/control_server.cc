@@ -245,7 +245,8 @@ void ControlServer::accept_clients() {
     if (!peer_allowed(peer)) {
       refusal = "permission denied: uid " + std::to_string(peer.uid) +
                 " is neither root nor in group '" + options_.group + "'";
-    } else if (clients_.size() >= static_cast<std::size_t>(options_.max_clients)) {
+    } else if (clients_.size() >= static_cast<std::size_t>(options_.max_clients) &&
+               serve_hangups() == 0) {
       refusal = "busy: " + std::to_string(options_.max_clients) +
                 " control clients connected already (control.max_clients)";
     }
@@ -271,6 +272,27 @@ void ControlServer::accept_clients() {
     // does not wait for another turn of the loop (behind a commit slice).
     on_client(raw, EPOLLIN);
   }
+}
+
+int ControlServer::serve_hangups() {
+  // Clients that hung up since the loop last looked still hold their slots:
+  // their hangups are served now, in the order the loop would have served
+  // them, rather than a new client refused for room they no longer use.
+  std::vector<pollfd> polled;
+  polled.reserve(clients_.size());
+  for (const auto& [fd, client] : clients_) {
+    polled.push_back(pollfd{fd, POLLIN | POLLRDHUP, 0});
+  }
+  if (poll(polled.data(), polled.size(), 0) <= 0) {
+    return 0;
+  }
+  const std::size_t before = clients_.size();
+  for (const pollfd& p : polled) {
+    if ((p.revents & (POLLRDHUP | POLLHUP | POLLERR)) != 0) {
+      on_client(p.fd, EPOLLIN | EPOLLRDHUP);
+    }
+  }
+  return static_cast<int>(before - clients_.size());
 }
 
 void ControlServer::on_client(int fd, std::uint32_t events) {

@@ -90,6 +90,8 @@ class ControlServer {
   };
 
   void accept_clients();
+  // Serves the hangups of clients that have gone; returns how many closed.
+  int serve_hangups();
   void on_client(int fd, std::uint32_t events);
   // Answers the complete lines in `in` while the client's unread replies
   // stay below kMaxQueuedReplyBytes; false when the client was closed.
