@@ -592,6 +592,9 @@ bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
 // named. With the frame's one redundant value the ranges cannot say which of
 // the known values is wrong, only that they disagree: every coordinate that
 // moved is listed, the one that moved most first.
+// Iterations of the refinement that screens each freed known coordinate.
+constexpr int kKnownScreenIterations = 4;
+
 void check_known_coordinates(const Problem& problem, const Site& site, const SolveOptions& options,
                              const State& solved) {
   const double sigma = site.range_sigma_m;
@@ -608,6 +611,14 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
   std::vector<Moved> moved;
   // One copy of the problem, each known coordinate freed in it in turn.
   Problem freed = problem;
+  // The question is whether a coordinate moves by more than `limit`, not
+  // where a converged second survey puts it: from the solution, a few steps
+  // settle that (converged refinements took 9 to 35 iterations each, most of
+  // the whole solve's instructions on the port). A coordinate the short run
+  // leaves unconverged within half the limit is refined on to convergence
+  // from there, so a borderline move is judged as before.
+  SolveOptions screen_options = options;
+  screen_options.max_iterations = std::min(options.max_iterations, kKnownScreenIterations);
   for (int t = 0; t < problem.num_transponders(); ++t) {
     for (int axis = 0; axis < 2; ++axis) {
       if (!problem.fixed[t][axis] || solved.transponder_active[t] == 0) {
@@ -618,8 +629,13 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
       freed.prior_weight[t][axis] = 0.0;
       State state = solved;
       std::string solver_name;
-      const internal::LmResult lm = run_refinement(freed, options, Objective::kRange, Loss::kCauchy,
-                                                   allowed, sigma, &state, &solver_name);
+      internal::LmResult lm = run_refinement(freed, screen_options, Objective::kRange,
+                                             Loss::kCauchy, allowed, sigma, &state, &solver_name);
+      if (lm.termination == TerminationType::kNoConvergence && state.transponder[t].allFinite() &&
+          std::abs(state.transponder[t](axis) - problem.known[t](axis)) > 0.5 * limit) {
+        lm = run_refinement(freed, options, Objective::kRange, Loss::kCauchy, allowed, sigma,
+                            &state, &solver_name);
+      }
       freed.fixed[t][axis] = true;
       freed.prior_weight[t][axis] = problem.prior_weight[t][axis];
       if (lm.termination == TerminationType::kFailure || !state.transponder[t].allFinite()) {
