@@ -267,5 +267,27 @@ TEST(WrongKnownCoordinate, OneMetreOffIsNamed) {
   }
 }
 
+// Each freed known coordinate is first refined for a few iterations only; a
+// coordinate only a little beyond the limit (0.45 m against 0.3 m here) must
+// still be refined on and named, with its converged figure.
+TEST(WrongKnownCoordinate, JustBeyondTheLimitIsNamed) {
+  SimulationOptions options;
+  options.kind = SiteKind::kSeed;
+  options.seed = 3;
+  Simulation simulation = simulate(options);
+  const TransponderSpec* moved = testing::move_known_x(&simulation, 0.45, 17);
+  ASSERT_NE(moved, nullptr);
+  try {
+    const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
+    FAIL() << "a 0.45 m wrong known coordinate was absorbed: " << survey.summary.one_line();
+  } catch (const InputError& e) {
+    std::printf("[message] %s\n", e.what());
+    const std::string what = e.what();
+    EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
+    EXPECT_NE(what.find("transponder " + std::to_string(moved->id)), std::string::npos) << what;
+    EXPECT_NE(what.find("limit 0.300 m"), std::string::npos) << what;
+  }
+}
+
 }  // namespace
 }  // namespace lprcal

@@ -585,6 +585,9 @@ bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
   return true;
 }
 
+// Iterations of the refinement that screens each freed known coordinate.
+constexpr int kKnownScreenIterations = 4;
+
 // A wrong known coordinate (a typo, a moved transponder) is held by the
 // solve and absorbed: the geometry bends to it and the residual test throws
 // out the ranges that disagree. Freed one at a time, each known coordinate
@@ -592,9 +595,6 @@ bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
 // named. With the frame's one redundant value the ranges cannot say which of
 // the known values is wrong, only that they disagree: every coordinate that
 // moved is listed, the one that moved most first.
-// Iterations of the refinement that screens each freed known coordinate.
-constexpr int kKnownScreenIterations = 4;
-
 void check_known_coordinates(const Problem& problem, const Site& site, const SolveOptions& options,
                              const State& solved) {
   const double sigma = site.range_sigma_m;
