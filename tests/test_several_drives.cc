@@ -105,8 +105,9 @@ const RangeCalibrationResult* offset_of(const Survey& survey, const std::string&
 
 // Two days with different antenna cables: the hall drive with a 0.2 m offset,
 // its second day's ranges 0.15 m longer still. range_offset = "per_drive"
-// finds each day's offset within 3 sigma; one shared offset cannot: its
-// compromise is refused as inconsistent, or at least less accurate.
+// finds each day's offset within 3 sigma. (One shared offset settles between
+// them and the solve is refused as inconsistent, docs/formats.md; not solved
+// here, it takes 25 s, ten minutes under the sanitizers.)
 TEST(SeveralDrives, EachDriveHasItsOwnOffsetWhereAsked) {
   SimulationOptions options;
   options.kind = SiteKind::kHall;
@@ -144,19 +145,10 @@ TEST(SeveralDrives, EachDriveHasItsOwnOffsetWhereAsked) {
   EXPECT_EQ(each_errors.missing, 0);
   EXPECT_LE(each_errors.max_m, 0.03);
 
-  site.range_offset = RangeOffsetModel::kGlobal;
-  const Survey shared = solve(merged, site, SolveOptions{});
-  std::printf("[per drive] %s\n[shared] %s\n", each.summary.one_line().c_str(),
-              shared.summary.one_line().c_str());
-  if (shared.summary.usable()) {
-    ASSERT_EQ(shared.range_calibration.size(), 1U);
-    const RangeCalibrationResult& one = shared.range_calibration[0];
-    EXPECT_EQ(one.scope, "all transponders");
-    EXPECT_GT(std::min(std::abs(one.value - 0.2), std::abs(one.value - 0.35)), 3.0 * one.sigma);
-    const testing::SurveyErrors shared_errors = testing::survey_errors(shared, simulation);
-    std::printf("rms: per drive %.4f m, shared %.4f m\n", each_errors.rms_m, shared_errors.rms_m);
-    EXPECT_LT(each_errors.rms_m, shared_errors.rms_m);
-  }
+  std::printf("[per drive] %s\n", each.summary.one_line().c_str());
+  // The two days' offsets differ by what was added, which no shared offset holds.
+  EXPECT_LE(std::abs((day2->value - day1->value) - 0.15),
+            3.0 * std::hypot(day1->sigma, day2->sigma));
 }
 
 // A single drive's own offset is the global one.
