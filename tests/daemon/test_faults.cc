@@ -118,6 +118,20 @@ class Faults : public harness::DaemonHarness {
 
 // --- storage --------------------------------------------------------------
 
+// Writes `path` until its file system is full, to the last byte.
+void fill_to_the_last_byte(const std::string& path) {
+  const int fd = open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+  ASSERT_GE(fd, 0);
+  const std::string block(4096, 'x');
+  while (write(fd, block.data(), block.size()) > 0) {
+  }
+  ASSERT_EQ(errno, ENOSPC);
+  // Leave not even a partial block.
+  while (write(fd, block.data(), 1) > 0) {
+  }
+  close(fd);
+}
+
 TEST_F(Faults, DiskFullDuringRecordingKeepsCyclesInMemoryAndCommitsThemWhenSpaceReturns) {
   const std::string store_dir = dir_.file("store");
   fs::create_directories(store_dir);
@@ -134,18 +148,7 @@ TEST_F(Faults, DiskFullDuringRecordingKeepsCyclesInMemoryAndCommitsThemWhenSpace
 
   // Fill the file system to the last byte.
   const std::string filler = store_dir + "/filler";
-  {
-    const int fd = open(filler.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
-    ASSERT_GE(fd, 0);
-    const std::string block(4096, 'x');
-    while (write(fd, block.data(), block.size()) > 0) {
-    }
-    ASSERT_EQ(errno, ENOSPC);
-    // Leave not even a partial block.
-    while (write(fd, block.data(), 1) > 0) {
-    }
-    close(fd);
-  }
+  ASSERT_NO_FATAL_FAILURE(fill_to_the_last_byte(filler));
   const std::int64_t committed_when_full = recorded_cycles();
   nlohmann::json s;
   ASSERT_TRUE(testing::wait_until(
@@ -255,17 +258,9 @@ TEST_F(Faults, DiskFullForTooLongStopsTheRecordingFailedKeepingWhatWasCommitted)
   ASSERT_EQ(client({"record", "start", "--name", "full for good"}).exit_code, 0);
   testing::ChildProcess unit = start_unit({"--wait-for-client"}, 10);
   ASSERT_TRUE(testing::wait_until([&] { return recorded_cycles() >= 20; }, seconds(20)));
+  // Fill the file system to the last byte.
   const std::string filler = store_dir + "/filler";
-  {
-    const int fd = open(filler.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
-    ASSERT_GE(fd, 0);
-    const std::string block(4096, 'x');
-    while (write(fd, block.data(), block.size()) > 0) {
-    }
-    while (write(fd, block.data(), 1) > 0) {
-    }
-    close(fd);
-  }
+  ASSERT_NO_FATAL_FAILURE(fill_to_the_last_byte(filler));
   const std::int64_t committed_when_full = recorded_cycles();
   nlohmann::json s;
   ASSERT_TRUE(testing::wait_until(
