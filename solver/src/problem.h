@@ -60,9 +60,10 @@ struct Problem {
   // Where observation o's range offset sits in RangeCalibration::offset_m:
   // one entry per drive and transponder.
   int offset_slot(int o) const {
-    const int drive = cycle_drive.empty() ? 0 : cycle_drive[obs_cycle[o]];
-    return drive * num_transponders() + obs[o].transponder;
+    return drive_of_cycle(obs_cycle[o]) * num_transponders() + obs[o].transponder;
   }
+  // Problems built by hand (the start values' sub-problems) have one drive.
+  int drive_of_cycle(int k) const { return cycle_drive.empty() ? 0 : cycle_drive[k]; }
   bool has_prior(int t, int c) const { return fixed[t][c] && prior_weight[t][c] > 0.0; }
   // Held exactly: a site-file known coordinate, not a prior.
   bool held(int t, int c) const { return fixed[t][c] && prior_weight[t][c] == 0.0; }
@@ -89,6 +90,22 @@ struct State {
 // (site entries not in the drive, too few known coordinates, a range shorter
 // than the height difference it must span).
 Problem build_problem(const Drive& drive, const Site& site);
+
+// The straight line through the located cycles around cycle k: up to three
+// each side within two seconds of its instant, and k itself if `with_cycle`,
+// by least squares in time relative to k's instant. The drive is smooth, so
+// it says where the antenna was at k and how fast it moved. `fitted` is
+// false where k has no time or the neighbours fix no line; callers ask for
+// the sides they need.
+struct NeighbourLine {
+  bool fitted = false;
+  int before = 0;  // located neighbours used on each side
+  int after = 0;
+  Vec2 at_cycle = Vec2::Zero();  // the line at k's instant
+  Vec2 velocity = Vec2::Zero();
+};
+NeighbourLine fit_neighbour_line(const Problem& problem, const State& state, int k,
+                                 bool with_cycle);
 
 // Slant range predicted for observation `o` of cycle `k`.
 inline double predicted_range(const Problem& problem, const State& state, const Observation& o,

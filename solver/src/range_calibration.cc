@@ -21,53 +21,18 @@ Problem corrected_problem(const Problem& raw, const RangeCalibration& calibratio
 Problem motion_corrected_problem(const Problem& measured, const Problem& aligned,
                                  const Drive& drive, const State& state) {
   Problem problem = aligned;
-  constexpr double kWindow = 2.0;  // seconds each side
-  constexpr int kSide = 3;         // located neighbours each side
   const int cycles = measured.num_cycles();
   for (int k = 0; k < cycles; ++k) {
     if (state.position_active[k] == 0 || !std::isfinite(measured.cycle_time[k])) {
       continue;
     }
     const double t0 = measured.cycle_time[k];
-    // Least-squares line through the neighbours and the cycle itself: its slope.
-    double sw = 0.0;
-    double st = 0.0;
-    double stt = 0.0;
-    Vec2 sp = Vec2::Zero();
-    Vec2 stp = Vec2::Zero();
-    int sides[2] = {0, 0};
-    auto add = [&](int j) {
-      const double u = measured.cycle_time[j] - t0;
-      sw += 1.0;
-      st += u;
-      stt += u * u;
-      sp += state.position[j];
-      stp += u * state.position[j];
-    };
-    add(k);
-    for (int j = k - 1; j >= 0 && sides[0] < kSide; --j) {
-      if (!(t0 - measured.cycle_time[j] <= kWindow)) {
-        break;
-      }
-      if (state.position_active[j] != 0) {
-        add(j);
-        ++sides[0];
-      }
-    }
-    for (int j = k + 1; j < cycles && sides[1] < kSide; ++j) {
-      if (!(measured.cycle_time[j] - t0 <= kWindow)) {
-        break;
-      }
-      if (state.position_active[j] != 0) {
-        add(j);
-        ++sides[1];
-      }
-    }
-    const double denominator = sw * stt - st * st;
-    if (sides[0] + sides[1] < 2 || !(denominator > 1e-12)) {
+    // The slope of the line through the neighbours and the cycle itself.
+    const NeighbourLine line = fit_neighbour_line(measured, state, k, /*with_cycle=*/true);
+    if (line.before + line.after < 2 || !line.fitted) {
       continue;
     }
-    const Vec2 velocity = (sw * stp - st * sp) / denominator;
+    const Vec2& velocity = line.velocity;
     for (int o = measured.cycle_begin[k]; o < measured.cycle_begin[k + 1]; ++o) {
       Observation& obs = problem.obs[o];
       const double time = drive.ranges[static_cast<std::size_t>(obs.drive_index)].time_s;
@@ -347,7 +312,7 @@ RangeCalibrationEstimate estimate_range_calibration(const Problem& raw, const Si
     for (int o = raw.cycle_begin[k]; o < raw.cycle_begin[k + 1]; ++o) {
       if (used(raw, *state, allowed, o, k)) {
         used_by[raw.obs[o].transponder] = 1;
-        used_by_drive[raw.cycle_drive.empty() ? 0 : raw.cycle_drive[k]] = 1;
+        used_by_drive[raw.drive_of_cycle(k)] = 1;
       }
     }
   }

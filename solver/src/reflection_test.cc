@@ -62,50 +62,14 @@ bool fit_point(const std::vector<Ranged>& ranged, const std::vector<char>& use, 
   return point->allFinite();
 }
 
-// Where the drive puts cycle k by its neighbours alone: a straight line
-// through up to three located cycles each side within two seconds, at the
-// cycle's instant. NaN where the neighbours do not say.
+// Where the drive puts cycle k by its neighbours alone (some on each side),
+// at the cycle's instant. NaN where the neighbours do not say.
 Vec2 predicted_by_neighbours(const Problem& problem, const State& state, int k) {
-  constexpr double kWindow = 2.0;
-  constexpr int kSide = 3;
-  const Vec2 none(std::nan(""), std::nan(""));
-  const double t0 = problem.cycle_time[k];
-  if (!std::isfinite(t0)) {
-    return none;
+  const NeighbourLine line = fit_neighbour_line(problem, state, k, /*with_cycle=*/false);
+  if (line.before == 0 || line.after == 0 || !line.fitted) {
+    return Vec2(std::nan(""), std::nan(""));
   }
-  double sw = 0.0;
-  double st = 0.0;
-  double stt = 0.0;
-  Vec2 sp = Vec2::Zero();
-  Vec2 stp = Vec2::Zero();
-  int sides[2] = {0, 0};
-  auto add = [&](int j) {
-    const double u = problem.cycle_time[j] - t0;
-    sw += 1.0;
-    st += u;
-    stt += u * u;
-    sp += state.position[j];
-    stp += u * state.position[j];
-  };
-  for (int j = k - 1; j >= 0 && sides[0] < kSide && t0 - problem.cycle_time[j] <= kWindow; --j) {
-    if (state.position_active[j] != 0) {
-      add(j);
-      ++sides[0];
-    }
-  }
-  for (int j = k + 1;
-       j < problem.num_cycles() && sides[1] < kSide && problem.cycle_time[j] - t0 <= kWindow; ++j) {
-    if (state.position_active[j] != 0) {
-      add(j);
-      ++sides[1];
-    }
-  }
-  const double denominator = sw * stt - st * st;
-  if (sides[0] == 0 || sides[1] == 0 || !(denominator > 1e-12)) {
-    return none;
-  }
-  // The line's value at u = 0.
-  return (stt * sp - st * stp) / denominator;
+  return line.at_cycle;
 }
 
 }  // namespace
