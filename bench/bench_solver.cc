@@ -6,7 +6,8 @@
 //                                          (compiled only when Ceres is found)
 // and, for hall and loop, BM_Solve/<kind>/<seed>/solver_threads:1 and
 // BM_RefineFromTruth/<kind>/solver_threads:1. `--large` adds the port cases, among them
-// BM_Solve/port/1/cycles:<n>, the port's route driven in n cycles.
+// BM_Solve/port/1/cycles:<n>, the port's route driven in n cycles. `--huge` adds
+// BM_Solve/terminal/1 (10^6 cycles, about 2000 transponders) and its route in fewer cycles.
 // Simulations and problem set-up happen outside the timed loops.
 
 #include <benchmark/benchmark.h>
@@ -56,6 +57,16 @@ double peak_rss_mb() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
   return static_cast<double>(usage.ru_maxrss) / 1024.0;
+}
+
+// CPU time of the whole process so far, every thread, user and system.
+double process_cpu_seconds() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  auto seconds = [](const timeval& t) {
+    return static_cast<double>(t.tv_sec) + 1e-6 * static_cast<double>(t.tv_usec);
+  };
+  return seconds(usage.ru_utime) + seconds(usage.ru_stime);
 }
 
 // Simulations are cached: Google Benchmark calls a case several times while
@@ -195,21 +206,29 @@ void BM_Solve(benchmark::State& state, SiteKind kind, std::uint64_t seed, int th
   Survey survey;
   double start_seconds = 0.0;
   double refine_seconds = 0.0;
+  // Google Benchmark's CPU time is the main thread's; the Schur steps also run on the pool.
+  const double cpu_before = process_cpu_seconds();
   for (auto _ : state) {
     survey = solve(simulation.drive, simulation.site, options);
     benchmark::DoNotOptimize(survey.transponders.data());
     start_seconds += survey.summary.start_seconds;
     refine_seconds += survey.summary.refine_seconds;
   }
+  const double process_cpu_s = process_cpu_seconds() - cpu_before;
   const Errors errors = survey_errors(survey, simulation);
   const Summary& summary = survey.summary;
   state.counters["start_s"] = benchmark::Counter(start_seconds, benchmark::Counter::kAvgIterations);
   state.counters["refine_s"] =
       benchmark::Counter(refine_seconds, benchmark::Counter::kAvgIterations);
+  state.counters["process_cpu_s"] =
+      benchmark::Counter(process_cpu_s, benchmark::Counter::kAvgIterations);
   state.counters["lm_iterations"] = summary.iterations;
   state.counters["transponders"] = static_cast<double>(simulation.truth.size());
   state.counters["transponders_ok"] = summary.transponders_ok;
   state.counters["transponders_known"] = summary.transponders_known;
+  state.counters["transponders_poor"] = summary.transponders_poor;
+  state.counters["transponders_unobservable"] = summary.transponders_unobservable;
+  state.counters["transponders_ambiguous"] = summary.transponders_ambiguous;
   state.counters["cycles"] = summary.cycles_total;
   state.counters["observations"] = static_cast<double>(simulation.drive.ranges.size());
   state.counters["rms_error_m"] = errors.rms_m;
@@ -480,21 +499,42 @@ void register_large_benchmarks() {
 #endif
 }
 
+// The container terminal (10^6 cycles, about 2000 transponders, issue 4's largest size): its
+// whole solve takes many minutes and gigabytes, so only with --huge, never in CI or --large.
+// First its route in fewer cycles (the same transponders), to see how the solve grows.
+void register_huge_benchmarks() {
+  for (const int cycles : {50000, 200000, 0}) {
+    const std::string name = std::string("BM_Solve/terminal/1") +
+                             (cycles > 0 ? "/cycles:" + std::to_string(cycles) : "");
+    benchmark::RegisterBenchmark(name.c_str(), BM_Solve, SiteKind::kTerminal, std::uint64_t{1}, 0,
+                                 cycles)
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime()
+        ->Iterations(1);
+  }
+}
+
 }  // namespace
 }  // namespace lprcal
 
 int main(int argc, char** argv) {
   lprcal::register_benchmarks();
-  // --large (ours, taken out before Google Benchmark sees the arguments) adds the port cases.
-  for (int i = 1; i < argc; ++i) {
-    if (std::string(argv[i]) == "--large") {
+  // --large and --huge (ours, taken out before Google Benchmark sees the arguments) add the
+  // port cases and the terminal cases.
+  for (int i = 1; i < argc;) {
+    const std::string flag = argv[i];
+    if (flag == "--large") {
       lprcal::register_large_benchmarks();
-      for (int j = i; j + 1 < argc; ++j) {
-        argv[j] = argv[j + 1];
-      }
-      --argc;
-      break;
+    } else if (flag == "--huge") {
+      lprcal::register_huge_benchmarks();
+    } else {
+      ++i;
+      continue;
     }
+    for (int j = i; j + 1 < argc; ++j) {
+      argv[j] = argv[j + 1];
+    }
+    --argc;
   }
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) {

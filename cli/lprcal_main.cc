@@ -316,8 +316,9 @@ int run_solve(const SolveArguments& args) {
 lprcal::Simulation run_simulation(const SimulateArguments& args) {
   lprcal::SimulationOptions options;
   if (!lprcal::parse_site_kind(args.kind, &options.kind)) {
-    throw lprcal::InputError("command line", 0, "--kind",
-                             "unknown kind '" + args.kind + "' (hall, loop, seed, straight)");
+    throw lprcal::InputError(
+        "command line", 0, "--kind",
+        "unknown kind '" + args.kind + "' (hall, loop, seed, straight, port, terminal)");
   }
   options.seed = args.seed;
   options.range_sigma_m = args.sigma;
@@ -471,8 +472,10 @@ int main(int argc, char** argv) {
 
   SimulateArguments sim_args;
   CLI::App* simulate = app.add_subcommand("simulate", "Write a simulated drive, site and truth");
-  simulate->add_option("--kind", sim_args.kind, "hall, loop, seed or straight")
-      ->check(CLI::IsMember({"hall", "loop", "seed", "straight"}));
+  simulate
+      ->add_option("--kind", sim_args.kind,
+                   "hall, loop, seed, straight, port or terminal (docs/simulator.md)")
+      ->check(CLI::IsMember({"hall", "loop", "seed", "straight", "port", "terminal"}));
   simulate->add_option("--seed", sim_args.seed, "Random seed");
   simulate->add_option("--out", sim_args.out, "Directory for drive.csv, site.toml, truth*.csv")
       ->required();

@@ -585,6 +585,59 @@ TEST(SimulatePort, SizeAndLocality) {
   }
 }
 
+// The benchmark's largest site (issue 4's 10^6 x 2000): about 2000 transponders over a 2000 m x
+// 800 m road grid, every one of them ranged, a cycle only ranging transponders near the antenna.
+// Its own drive is 10^6 cycles; the route driven in 60 000 keeps the test cheap.
+TEST(SimulateTerminal, SizeLocalityAndEveryTransponderSeen) {
+  SiteKind parsed = SiteKind::kLoop;
+  ASSERT_TRUE(parse_site_kind("terminal", &parsed));
+  EXPECT_EQ(parsed, SiteKind::kTerminal);
+  EXPECT_STREQ(to_string(SiteKind::kTerminal), "terminal");
+
+  SimulationOptions options;
+  options.kind = SiteKind::kTerminal;
+  options.cycles = 60000;
+  const Simulation s = simulate(options);
+  EXPECT_GE(s.truth.size(), 1900u);
+  EXPECT_LE(s.truth.size(), 2100u);
+  EXPECT_EQ(s.truth_trajectory.size(), 60000u);
+  EXPECT_EQ(s.site.name, "simulated terminal, seed 1");
+  std::map<long long, TruePosition> transponder;
+  for (const TruePosition& t : s.truth) {
+    transponder[t.key] = t;
+  }
+  // The farthest pair spans the grid's diagonal (2154 m) give or take the roadside offsets.
+  double diameter = 0.0;
+  for (std::size_t a = 0; a < s.truth.size(); a += 7) {
+    for (const TruePosition& b : s.truth) {
+      diameter = std::max(diameter, distance(s.truth[a], b));
+    }
+  }
+  EXPECT_GT(diameter, 2100.0);
+  EXPECT_LT(diameter, 2200.0);
+  std::map<int, int> ranges_of;
+  double widest = 0.0;  // largest distance between two transponders of one cycle
+  std::size_t first = 0;
+  for (std::size_t i = 1; i <= s.drive.ranges.size(); ++i) {
+    if (i < s.drive.ranges.size() && s.drive.ranges[i].cycle == s.drive.ranges[first].cycle) {
+      continue;
+    }
+    for (std::size_t a = first; a < i; ++a) {
+      ++ranges_of[s.drive.ranges[a].transponder];
+      for (std::size_t b = a + 1; b < i; ++b) {
+        widest = std::max(widest, distance(transponder.at(s.drive.ranges[a].transponder),
+                                           transponder.at(s.drive.ranges[b].transponder)));
+      }
+    }
+    first = i;
+  }
+  EXPECT_LE(widest, 2.0 * SimulationOptions{}.max_range_m);
+  EXPECT_EQ(ranges_of.size(), s.truth.size()) << "every transponder is ranged";
+  for (const auto& [id, count] : ranges_of) {
+    EXPECT_GE(count, 10) << "transponder " << id;
+  }
+}
+
 TEST(SimulateOptions, ChosenVisibilityIsHonoured) {
   SimulationOptions options;
   options.kind = SiteKind::kHall;

@@ -93,13 +93,15 @@ const char* to_string(SiteKind kind) {
       return "straight";
     case SiteKind::kPort:
       return "port";
+    case SiteKind::kTerminal:
+      return "terminal";
   }
   return "?";
 }
 
 bool parse_site_kind(const std::string& text, SiteKind* kind) {
-  for (SiteKind k :
-       {SiteKind::kHall, SiteKind::kLoop, SiteKind::kSeed, SiteKind::kStraight, SiteKind::kPort}) {
+  for (SiteKind k : {SiteKind::kHall, SiteKind::kLoop, SiteKind::kSeed, SiteKind::kStraight,
+                     SiteKind::kPort, SiteKind::kTerminal}) {
     if (text == to_string(k)) {
       *kind = k;
       return true;

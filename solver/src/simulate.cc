@@ -429,24 +429,27 @@ Layout straight_layout(Random& random) {
   return layout;
 }
 
-// Container port: a 1000 m x 360 m grid of roads between the stacks, seven running east-west
-// 60 m apart and eleven north-south 100 m apart, transponders beside the roads every 14.5 m
-// (about 600); the drive covers every road in both serpentines, three times over, in 200 000
-// cycles. The speed issue's large site: transponders far apart never share a cycle.
-Layout port_layout(Random& random) {
-  constexpr double kLength = 1000.0;
-  constexpr double kWidth = 360.0;
-  constexpr int kEastWest = 7;
-  constexpr int kNorthSouth = 11;
-  constexpr double kRowGap = kWidth / (kEastWest - 1);
-  constexpr double kColumnGap = kLength / (kNorthSouth - 1);
+// A grid of roads between container stacks: east-west roads spread evenly over the width,
+// north-south ones over the length, transponders beside the roads every 14.5 m; the drive covers
+// every road in both serpentines, three times over. Transponders far apart never share a cycle.
+struct RoadGrid {
+  double length_m = 0.0;
+  double width_m = 0.0;
+  int east_west_roads = 0;
+  int north_south_roads = 0;
+  int cycles = 0;
+};
+
+Layout road_grid_layout(const RoadGrid& grid, Random& random) {
+  const double row_gap = grid.width_m / (grid.east_west_roads - 1);
+  const double column_gap = grid.length_m / (grid.north_south_roads - 1);
   constexpr double kSpacing = 14.5;
   constexpr double kClearOfJunction = 8.0;  // no transponder in a crossing
   Layout layout;
   layout.antenna_height_m = 3.0;
   layout.transponder_height_m = 6.0;
   layout.rate_hz = 5.0;
-  layout.cycles = 200000;
+  layout.cycles = grid.cycles;
   auto beside = [&](Vec2 from, Vec2 to, double junction_gap) {
     const Vec2 direction = unit(to - from);
     const double length = norm(to - from);
@@ -462,27 +465,27 @@ Layout port_layout(Random& random) {
       side = -side;
     }
   };
-  for (int row = 0; row < kEastWest; ++row) {
-    beside({0.0, row * kRowGap}, {kLength, row * kRowGap}, kColumnGap);
+  for (int row = 0; row < grid.east_west_roads; ++row) {
+    beside({0.0, row * row_gap}, {grid.length_m, row * row_gap}, column_gap);
   }
-  for (int column = 0; column < kNorthSouth; ++column) {
-    beside({column * kColumnGap, 0.0}, {column * kColumnGap, kWidth}, kRowGap);
+  for (int column = 0; column < grid.north_south_roads; ++column) {
+    beside({column * column_gap, 0.0}, {column * column_gap, grid.width_m}, row_gap);
   }
   vary_heights(layout, {5.5, 6.5, 7.0}, random);
 
   // East-west serpentine, then north-south serpentine back, three times.
   std::vector<Vec2> lap;
-  for (int row = 0; row < kEastWest; ++row) {
+  for (int row = 0; row < grid.east_west_roads; ++row) {
     const bool east = row % 2 == 0;
-    lap.push_back({east ? 0.0 : kLength, row * kRowGap});
-    lap.push_back({east ? kLength : 0.0, row * kRowGap});
+    lap.push_back({east ? 0.0 : grid.length_m, row * row_gap});
+    lap.push_back({east ? grid.length_m : 0.0, row * row_gap});
   }
-  const bool ended_east = (kEastWest - 1) % 2 == 0;
-  for (int j = 0; j < kNorthSouth; ++j) {
-    const int column = ended_east ? kNorthSouth - 1 - j : j;
+  const bool ended_east = (grid.east_west_roads - 1) % 2 == 0;
+  for (int j = 0; j < grid.north_south_roads; ++j) {
+    const int column = ended_east ? grid.north_south_roads - 1 - j : j;
     const bool south = j % 2 == 0;
-    lap.push_back({column * kColumnGap, south ? kWidth : 0.0});
-    lap.push_back({column * kColumnGap, south ? 0.0 : kWidth});
+    lap.push_back({column * column_gap, south ? grid.width_m : 0.0});
+    lap.push_back({column * column_gap, south ? 0.0 : grid.width_m});
   }
   std::vector<Vec2> route;
   for (int pass = 0; pass < 3; ++pass) {
@@ -495,6 +498,18 @@ Layout port_layout(Random& random) {
   layout.path = Path(rounded_polyline(route, 10.0, false), false);
   layout.speed_mps = layout.path.length() * layout.rate_hz / (layout.cycles - 1);
   return layout;
+}
+
+// Container port: a 1000 m x 360 m grid, seven roads east-west 60 m apart and eleven
+// north-south 100 m apart (about 600 transponders), 200 000 cycles. The speed issue's large site.
+Layout port_layout(Random& random) {
+  return road_grid_layout({1000.0, 360.0, 7, 11, 200000}, random);
+}
+
+// Container terminal: the largest case, 2000 m x 800 m, eleven roads east-west 80 m
+// apart and seventeen north-south 125 m apart (about 2000 transponders), 10^6 cycles.
+Layout terminal_layout(Random& random) {
+  return road_grid_layout({2000.0, 800.0, 11, 17, 1000000}, random);
 }
 
 // Rotates by a random angle and translates to a random place in 0..1000 m, then rounds to the
@@ -624,7 +639,7 @@ void validate(const SimulationOptions& o) {
     }
   };
   if (o.kind != SiteKind::kHall && o.kind != SiteKind::kLoop && o.kind != SiteKind::kSeed &&
-      o.kind != SiteKind::kStraight && o.kind != SiteKind::kPort) {
+      o.kind != SiteKind::kStraight && o.kind != SiteKind::kPort && o.kind != SiteKind::kTerminal) {
     fail("kind: unknown site kind");
   }
   // The site file requires a positive sigma; 1e-4 m is as good as noise-free at the 0.1 mm
@@ -820,6 +835,9 @@ Simulation simulate(const SimulationOptions& options) {
       break;
     case SiteKind::kPort:
       layout = port_layout(layout_random);
+      break;
+    case SiteKind::kTerminal:
+      layout = terminal_layout(layout_random);
       break;
   }
   if (options.cycles > 0) {

@@ -13,7 +13,8 @@
 namespace lprcal {
 
 // kPort: the speed benchmark's large site (200 000 cycles, about 600 transponders).
-enum class SiteKind { kHall, kLoop, kSeed, kStraight, kPort };
+// kTerminal: its largest, the port's road grid scaled up (10^6 cycles, about 2000 transponders).
+enum class SiteKind { kHall, kLoop, kSeed, kStraight, kPort, kTerminal };
 const char* to_string(SiteKind kind);
 bool parse_site_kind(const std::string& text, SiteKind* kind);
 
