@@ -70,6 +70,9 @@ class CholmodReducedSolver final : public ReducedSystemSolver {
   }
 
   ~CholmodReducedSolver() override {
+    cholmod_free_dense(&solution_, &common_);
+    cholmod_free_dense(&work_y_, &common_);
+    cholmod_free_dense(&work_e_, &common_);
     cholmod_free_factor(&factor_, &common_);
     cholmod_free_sparse(&matrix_, &common_);
     cholmod_finish(&common_);
@@ -96,13 +99,15 @@ class CholmodReducedSolver final : public ReducedSystemSolver {
     b.z = nullptr;
     b.xtype = CHOLMOD_REAL;
     b.dtype = CHOLMOD_DOUBLE;
-    cholmod_dense* solution = cholmod_solve(CHOLMOD_A, factor_, &b, &common_);
-    if (solution == nullptr) {
+    // cholmod_solve2 keeps its solution and workspaces between calls: an LM
+    // iteration allocates nothing here once they have the right shape.
+    if (cholmod_solve2(CHOLMOD_A, factor_, &b, nullptr, &solution_, nullptr, &work_y_, &work_e_,
+                       &common_) == 0 ||
+        solution_ == nullptr) {
       x->setConstant(rhs.rows(), rhs.cols(), std::numeric_limits<double>::quiet_NaN());
       return;
     }
-    *x = Eigen::Map<Eigen::MatrixXd>(static_cast<double*>(solution->x), rhs.rows(), rhs.cols());
-    cholmod_free_dense(&solution, &common_);
+    *x = Eigen::Map<Eigen::MatrixXd>(static_cast<double*>(solution_->x), rhs.rows(), rhs.cols());
   }
 
   const char* name() const override { return "cholmod"; }
@@ -111,6 +116,9 @@ class CholmodReducedSolver final : public ReducedSystemSolver {
   cholmod_common common_{};
   cholmod_sparse* matrix_ = nullptr;
   cholmod_factor* factor_ = nullptr;
+  cholmod_dense* solution_ = nullptr;  // reused by cholmod_solve2
+  cholmod_dense* work_y_ = nullptr;
+  cholmod_dense* work_e_ = nullptr;
   std::vector<int> entry_source_;  // per stored entry: 4 * slot + 2 * row + col in the block
 };
 

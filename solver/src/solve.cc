@@ -305,6 +305,11 @@ bool has_priors(const Problem& problem) {
   return false;
 }
 
+// Function tolerance of the screening refinements. They only decide which
+// ranges the residual test rejects and which cycles are placed again; the
+// final refinement runs to the caller's tolerance from their result.
+constexpr double kScreenFunctionTolerance = 1e-6;
+
 // One pass of the pipeline from the start values of `attempt` on.
 struct Attempt {
   State state;
@@ -382,9 +387,12 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     const State start_state = state;
     report("screening", 0.3);
     const auto refine_started = std::chrono::steady_clock::now();
+    SolveOptions screen_options = options;
+    screen_options.function_tolerance =
+        std::max(options.function_tolerance, kScreenFunctionTolerance);
     auto screen = [&]() {
-      return run_refinement(problem, options, Objective::kRange, Loss::kCauchy, allowed, sigma,
-                            &state, &summary.linear_solver);
+      return run_refinement(problem, screen_options, Objective::kRange, Loss::kCauchy, allowed,
+                            sigma, &state, &summary.linear_solver);
     };
     internal::LmResult lm = screen();
     // A transponder trapped in its mirror image is a local minimum no descent leaves.
