@@ -501,6 +501,42 @@ TEST(ReducedSolverTest, DenseAndCholmodAgreeOnSimulatedSeedSite) {
   EXPECT_EQ(estimated, 19);
 }
 
+TEST(ReducedSolverTest, CholmodStepIsTheSameAfterItsWorkspaceWasReshaped) {
+  // CHOLMOD's solution and workspaces are kept between solves (cholmod_solve2); the
+  // covariance solves 2p columns at once and leaves them shaped for that. A step solved
+  // after it must be the step solved before it.
+  const SeedSite site = make_seed_site(3);
+  const Problem& problem = site.problem;
+  const ActiveSet active = ActiveSet::from_state(problem, site.state, {}, /*fix_known=*/true);
+  const RangeObjective objective(problem, RobustLoss{Loss::kCauchy, 0.09});
+  BlockSystem system;
+  objective.linearize(site.state, active, &system);
+  SchurSolver cholmod(problem, active, LinearSolverType::kCholmod, 600, 1);
+  ASSERT_STREQ(cholmod.linear_solver_name(), "cholmod");
+  std::vector<Vec2> before_dT;
+  std::vector<Vec2> before_dB;
+  ASSERT_TRUE(cholmod.solve(system, 1e-4, &before_dT, &before_dB));
+  std::vector<Mat2> covariance;
+  ASSERT_TRUE(cholmod.transponder_covariance(system, &covariance));
+  std::vector<Vec2> other_dT;
+  std::vector<Vec2> other_dB;
+  ASSERT_TRUE(cholmod.solve(system, 1.0, &other_dT, &other_dB));
+  std::vector<Vec2> after_dT;
+  std::vector<Vec2> after_dB;
+  ASSERT_TRUE(cholmod.solve(system, 1e-4, &after_dT, &after_dB));
+  const Eigen::VectorXd before = concatenate(before_dT, before_dB);
+  ASSERT_GT(before.norm(), 1e-3);
+  // The damping changes the step, so a solve that returned a stale solution would show.
+  ASSERT_GT(relative_error(concatenate(other_dT, other_dB), before), 1e-6);
+  EXPECT_LT(relative_error(concatenate(after_dT, after_dB), before), 1e-12);
+  SchurSolver fresh(problem, active, LinearSolverType::kCholmod, 600, 1);
+  std::vector<Vec2> fresh_dT;
+  std::vector<Vec2> fresh_dB;
+  ASSERT_TRUE(fresh.solve(system, 1.0, &fresh_dT, &fresh_dB));
+  EXPECT_LT(relative_error(concatenate(other_dT, other_dB), concatenate(fresh_dT, fresh_dB)),
+            1e-12);
+}
+
 TEST(SchurSolverTest, ThreadedReductionMatchesSerialAndReference) {
   // From 20000 cycles on the reduction runs in per-thread partial sums on the solver's
   // worker pool (block_system.cc, kMinCyclesForThreads); the result must not depend on it
