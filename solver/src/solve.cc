@@ -317,7 +317,8 @@ struct Attempt {
 
 Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions& options,
                     int attempt, bool check_residuals, internal::BlockCachePtr* cache,
-                    const std::function<void(const char*, double)>& report) {
+                    const std::function<void(const char*, double)>& report,
+                    const State* warm_start = nullptr) {
   const double sigma = site.range_sigma_m;
   Attempt result;
   Summary& summary = result.summary;
@@ -335,8 +336,17 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
   start_options.range_sigma_m = sigma;
   start_options.threads = options.threads;
   start_options.attempt = attempt;
-  internal::StartResult start =
-      internal::compute_start_values(problem, allowed, start_options, &state, cache);
+  internal::StartResult start;
+  if (warm_start != nullptr) {
+    // A converged reconstruction of an earlier pass, already in the frame of
+    // the known coordinates.
+    state = *warm_start;
+    start.ok = true;
+    start.alignment.rms_m = 0.0;
+    start.alignment.other_mirror_rms_m = 1e300;
+  } else {
+    start = internal::compute_start_values(problem, allowed, start_options, &state, cache);
+  }
   result.start_exhausted = start.no_further_seed;
   const double frame_limit = 3.0 * site.tolerance_m;
   // A blind start that failed, or that grew a reconstruction the priors do
@@ -486,19 +496,29 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
 
 // The attempts of the pipeline on one problem: the first that converges with
 // consistent residuals, else the first that converges, else the first
-// attempt's result with its reason.
+// that was refined (refused after it), else the first attempt's result with
+// its reason.
 Attempt run_attempts(const Problem& problem, const Site& site, const SolveOptions& options,
                      const ProgressCallback& progress, const std::string& pass,
-                     bool check_residuals, double* start_seconds) {
+                     bool check_residuals, double* start_seconds,
+                     const State* previous_pass = nullptr) {
   // A start grown from the wrong corner of the drive can settle in a wrong but
   // self-consistent reconstruction, which the consistency test refuses; the
   // next attempt grows from a seed block elsewhere. The first attempt's
   // reason is kept if none succeeds.
+  // After them, where an earlier pass converged on less corrected ranges, one
+  // more attempt refines its reconstruction instead of a blind start: at 10 %
+  // multipath the blind start grows a wrong cluster often enough that all
+  // three attempts of a pass can fail after the pass before succeeded (loop
+  // seed 4 with every effect: the offset pass converged, all three blind
+  // starts of the pass with the scale misfit the known coordinates by 4-15 m).
   constexpr int kAttempts = 3;
   internal::BlockCachePtr cache;
   Attempt chosen;
   int chosen_rank = -1;
-  for (int attempt = 0; attempt < kAttempts; ++attempt) {
+  const int attempts = previous_pass != nullptr ? kAttempts + 1 : kAttempts;
+  for (int attempt = 0; attempt < attempts; ++attempt) {
+    const bool warm = attempt == kAttempts;
     auto report = [&](const char* stage, double fraction) {
       if (progress) {
         progress(pass + (attempt == 0 ? std::string(stage)
@@ -507,22 +527,37 @@ Attempt run_attempts(const Problem& problem, const Site& site, const SolveOption
                  0.9 * fraction);
       }
     };
-    Attempt result = run_attempt(problem, site, options, attempt, check_residuals, &cache, report);
+    Attempt result = run_attempt(problem, site, options, attempt, check_residuals, &cache, report,
+                                 warm ? previous_pass : nullptr);
     *start_seconds += result.summary.start_seconds;
     if (result.start_exhausted) {
+      if (previous_pass != nullptr && attempt < kAttempts) {
+        attempt = kAttempts - 1;  // on to the earlier pass's reconstruction
+        continue;
+      }
       break;
     }
     // An inconsistent reconstruction is kept only while nothing better
     // comes: the calibration passes build on a converged one, and the final
     // test in solve() refuses it if it is what is reported.
     const bool converged = result.summary.termination == TerminationType::kConvergence;
-    const int rank = converged ? (result.consistency.consistent() ? 2 : 1) : 0;
+    // Below those, a reconstruction refused after its refinement (cycles
+    // unexplained) still outranks a start that was refused outright: the
+    // calibration passes can build on it, a pass on the offset alone leaves
+    // the scale's distortion in it and is often refused so (loop seed 1 with
+    // every effect: attempt 1 of the offset pass refined to 0.6 m of the
+    // truth, refused at 2 % unexplained cycles, and the passes stopped on
+    // attempt 0's refused start instead).
+    const bool refined =
+        std::any_of(result.state.position_active.begin(), result.state.position_active.end(),
+                    [](char a) { return a != 0; });
+    const int rank = converged ? (result.consistency.consistent() ? 3 : 2) : (refined ? 1 : 0);
     if (rank > chosen_rank) {
       result.summary.attempts = attempt + 1;
       chosen = std::move(result);
       chosen_rank = rank;
     }
-    if (rank == 2) {
+    if (rank == 3) {
       break;
     }
   }
@@ -885,9 +920,10 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
       // once the scale has been estimated, not on a pass on the offset
       // alone, whose attempts it would all refuse (hall 5: six pipeline runs
       // instead of two).
-      Attempt again =
-          run_attempts(problem, site, options, progress,
-                       "second pass: ", test_residual_structure && all_estimated, &start_seconds);
+      const bool converged = chosen.summary.termination == TerminationType::kConvergence;
+      Attempt again = run_attempts(problem, site, options, progress,
+                                   "second pass: ", test_residual_structure && all_estimated,
+                                   &start_seconds, converged ? &chosen.state : nullptr);
       if (!has_state(problem, again)) {
         chosen = std::move(again);
         break;

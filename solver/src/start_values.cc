@@ -1083,12 +1083,37 @@ class Grower {
       const Line line = principal_line(anchors);
       const PointFit current = fit_point(anchors, state_.transponder[t], loss_);
       const PointFit flipped = fit_point(anchors, mirror(line, current.point), loss_);
+      // Once the drive has turned, the mirror image about the line of all the
+      // positions is no longer the other candidate: a transponder placed on the
+      // wrong side of one straight road has its right place elsewhere (loop
+      // seed 1 with every real-world effect: transponder 13 placed 112 m off,
+      // its mirror image about the bent line 133 m off, and located afresh
+      // from the same positions 1.3 m off at a quarter of the robust cost). So
+      // it is located afresh too, and the cheapest of the three is compared
+      // with the cheapest one elsewhere.
+      const LocatedPoint located = locate_point(anchors, loss_);
+      std::vector<const PointFit*> candidates{&current};
+      if (flipped.point.allFinite()) {
+        candidates.push_back(&flipped);
+      }
+      if (located.ok && located.best.point.allFinite()) {
+        candidates.push_back(&located.best);
+      }
+      const PointFit* best = candidates[0];
+      for (const PointFit* candidate : candidates) {
+        best = candidate->cost < best->cost ? candidate : best;
+      }
+      double elsewhere = std::numeric_limits<double>::infinity();
+      for (const PointFit* candidate : candidates) {
+        if ((candidate->point - best->point).norm() > 10.0 * loss_.scale) {
+          elsewhere = std::min(elsewhere, candidate->cost);
+        }
+      }
       // Only a decided comparison moves it: on a straight stretch the two sides
       // fit alike and the noise alone would pick one.
-      const bool decided = side_decided(line, std::min(current.cost, flipped.cost),
-                                        std::max(current.cost, flipped.cost));
-      const bool flip = decided && flipped.point.allFinite() && flipped.cost < current.cost;
-      state_.transponder[t] = flip ? flipped.point : current.point;
+      const bool decided = std::isfinite(elsewhere) && side_decided(line, best->cost, elsewhere);
+      const bool moved = decided && best != &current;
+      state_.transponder[t] = moved ? best->point : current.point;
       side_uncertain_[t] = decided ? 0 : 1;
       side_line_[t] = line;
     }
