@@ -111,12 +111,16 @@ INSTANTIATE_TEST_SUITE_P(DISABLED_HallSeedShort, RealWorldTest,
                          ::testing::Values(Case{SiteKind::kHall, 2}, Case{SiteKind::kHall, 3},
                                            Case{SiteKind::kSeed, 2}, Case{SiteKind::kSeed, 5}),
                          case_name);
-// loop: refused (seeds 1, 2, 4, 5: start values, or cycles unexplained) or
-// 2.0x the bound (seed 3, the oracle 1.95x); the oracle's max exceeds 3 cm on
-// seeds 1, 2, 3, 5 (docs/solver.md).
+INSTANTIATE_TEST_SUITE_P(Loop, RealWorldTest,
+                         ::testing::Combine(::testing::Values(SiteKind::kLoop),
+                                            ::testing::Values(4)),
+                         case_name);
+// loop 1: 1.04x the bound, max 3.05 cm (the oracle's max 3.54 cm); loop 3:
+// 2.06x, the oracle 1.95x; loops 2, 5: refused, the start values misfit the
+// known coordinates (docs/solver.md).
 INSTANTIATE_TEST_SUITE_P(DISABLED_Loop, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kLoop),
-                                            ::testing::Range(1, 6)),
+                                            ::testing::Values(1, 2, 3, 5)),
                          case_name);
 
 // What the multipath filtering must earn, measured where the bound cannot
