@@ -115,9 +115,10 @@ INSTANTIATE_TEST_SUITE_P(Loop, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kLoop),
                                             ::testing::Values(4)),
                          case_name);
-// loop 1: 1.04x the bound, max 3.05 cm (the oracle's max 3.54 cm); loop 3:
-// 2.06x, the oracle 1.95x; loops 2, 5: refused, the start values misfit the
-// known coordinates (docs/solver.md).
+// loop 1: 1.04x the bound, max 3.05 cm (the oracle's max 3.54 cm); loop 2:
+// 1.38x, max 4.26 cm (the oracle 1.21x, 3.57 cm); loop 3: 2.06x, the oracle
+// 1.95x; loop 5: refused, the start values misfit the known coordinates
+// (docs/solver.md).
 INSTANTIATE_TEST_SUITE_P(DISABLED_Loop, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kLoop),
                                             ::testing::Values(1, 2, 3, 5)),

@@ -686,6 +686,7 @@ class Grower {
     votes_as_located_.assign(problem_.num_transponders(), 0.0);
     anchors_at_check_.assign(problem_.num_transponders(), 0);
     grow();
+    const std::vector<char> undecided_after_growth = side_uncertain_;
     polish(12);
     // Final joint refinement in our own frame, with mirror tests until stable.
     joint_refine(100);
@@ -699,6 +700,31 @@ class Grower {
         std::count(state_.transponder_active.begin(), state_.transponder_active.end(), 1));
     result.cycles_located = static_cast<int>(
         std::count(state_.position_active.begin(), state_.position_active.end(), 1));
+    // A transponder with a known coordinate seen only from a straight
+    // stretch: the ranges leave its side open (the polish clears the flag
+    // whenever it locates it, decided or not, so the growth's verdict is
+    // taken), the known coordinates can close it. Loop seed 2 with every
+    // real-world effect: transponder 3 (y known) 27.5 m off on the wrong
+    // side, the start refused at 3.0 m misfit.
+    for (int t = 0; t < problem_.num_transponders(); ++t) {
+      if (undecided_after_growth[t] == 0 || state_.transponder_active[t] == 0 ||
+          !(problem_.fixed[t][0] || problem_.fixed[t][1])) {
+        continue;
+      }
+      const std::vector<Anchor> anchors = position_anchors(t);
+      const PointFit current = fit_point(anchors, state_.transponder[t], loss_);
+      const PointFit other =
+          fit_point(anchors, mirror(side_line_[t], state_.transponder[t]), loss_);
+      // Only where the ranges do not tell decisively (loop seed 2: the wrong
+      // side was 6.4 decisive costs cheaper, the polish having fitted the
+      // positions near it to that side); every test after the start still
+      // applies to the survey grown from the choice.
+      if (other.point.allFinite() && current.point.allFinite() &&
+          other.cost < current.cost + kKnownSideMargin * decisive_cost() &&
+          (other.point - current.point).norm() > 10.0 * loss_.scale) {
+        result.known_side_alternatives.push_back({t, other.point});
+      }
+    }
     result.ok = true;
     return result;
   }
@@ -1061,6 +1087,9 @@ class Grower {
   // behind carry cross-track errors of decimetres, so a bend of less than a few
   // metres is no evidence, however well the ranges seem to fit.
   static constexpr double kMinDecidingBend = 2.0;  // metres, across-track spread
+  // How much the ranges may prefer one side of an undecided known transponder
+  // and still let the known coordinates choose (decisive costs).
+  static constexpr double kKnownSideMargin = 10.0;
 
   bool side_decided(const Line& line, double best_cost, double mirror_cost) const {
     return line.across_spread >= kMinDecidingBend && mirror_cost - best_cost >= decisive_cost();
@@ -1519,7 +1548,26 @@ StartResult compute_start_values(const Problem& problem, const std::vector<char>
   if (!result.ok) {
     return result;
   }
+  const State unaligned = *state;
   result.alignment = align_to_known_coordinates(problem, state);
+  // Each choice of sides of the undecided known transponders, aligned in
+  // turn; the one the known coordinates fit best is kept.
+  constexpr std::size_t kMaxUndecidedKnown = 4;
+  const std::size_t undecided = std::min(result.known_side_alternatives.size(), kMaxUndecidedKnown);
+  for (unsigned choice = 1; choice < (1u << undecided); ++choice) {
+    State trial = unaligned;
+    for (std::size_t i = 0; i < undecided; ++i) {
+      if (((choice >> i) & 1u) != 0) {
+        const auto& [t, point] = result.known_side_alternatives[i];
+        trial.transponder[t] = point;
+      }
+    }
+    const Alignment alignment = align_to_known_coordinates(problem, &trial);
+    if (alignment.rms_m < result.alignment.rms_m) {
+      result.alignment = alignment;
+      *state = std::move(trial);
+    }
+  }
   if (!std::isfinite(result.alignment.rms_m)) {
     std::string missing;
     for (int t = 0; t < problem.num_transponders(); ++t) {

@@ -62,6 +62,10 @@ struct StartResult {
   int good_blocks = 0;           // blocks solved and accepted
   int joined_transponders = 0;   // placed by joining blocks, before the growth
   bool no_further_seed = false;  // the attempt asked for has no seed block left
+  // Transponders with a known coordinate whose side the growth left
+  // undecided, with the other side's fit (in the start's own frame): the
+  // known coordinates choose between the two.
+  std::vector<std::pair<int, Vec2>> known_side_alternatives;
 };
 
 StartResult compute_start_values(const Problem& problem, const std::vector<char>& obs_allowed,
