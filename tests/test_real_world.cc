@@ -124,6 +124,36 @@ INSTANTIATE_TEST_SUITE_P(DISABLED_Loop, RealWorldTest,
                                             ::testing::Values(1, 2, 3, 5)),
                          case_name);
 
+// The start values on the loops the bound is out of reach on (the
+// oracle's max above 3 cm): loop seed 2 with every effect has a transponder
+// with a known y grown on the wrong side of a straight road, left undecided;
+// the known coordinates choose its side (start_values.cc) and the survey
+// converges with every transponder ok and within the site's tolerance, where
+// every attempt used to misfit the known coordinates by 3 m. Loop seed 1 goes
+// through the calibration passes on a refined attempt the offset pass refused.
+class RealWorldLoopStartTest : public ::testing::TestWithParam<int> {};
+
+TEST_P(RealWorldLoopStartTest, ConvergesWithEveryTransponderOkWithinTheTolerance) {
+  SimulationOptions options;
+  options.kind = SiteKind::kLoop;
+  options.seed = static_cast<std::uint64_t>(GetParam());
+  ASSERT_TRUE(apply_effects("real", &options));
+  const Simulation simulation = simulate(options);
+  const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
+  ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence) << survey.summary.one_line();
+  for (const TransponderResult& row : survey.transponders) {
+    EXPECT_TRUE(row.status == TransponderStatus::kOk || row.status == TransponderStatus::kKnown)
+        << "transponder " << row.id << " is " << to_string(row.status);
+  }
+  const testing::SurveyErrors errors = testing::survey_errors(survey, simulation);
+  EXPECT_EQ(errors.missing, 0);
+  EXPECT_LE(errors.max_m, simulation.site.tolerance_m);
+  std::printf("[figures] loop seed %d start: rms %.4f m, max %.4f m\n", GetParam(), errors.rms_m,
+              errors.max_m);
+}
+
+INSTANTIATE_TEST_SUITE_P(Loop, RealWorldLoopStartTest, ::testing::Values(1, 2));
+
 // What the multipath filtering must earn, measured where the bound cannot
 // be: on hall seeds 2 and 3 even the joint least-squares estimate on exactly
 // the clean ranges, from the truth, is 1.28x and 1.71x the bound (hall 3:
