@@ -47,7 +47,7 @@ fi
 alone='ReportBrowser\.MillionCycleDriveStaysSmallAndFast'
 skipped="$alone"
 if [ "${LPRCAL_SANITIZE_ALL:-0}" != 1 ]; then
-  skipped="$skipped|(_seed[2-9]|RightOrRefusedNeverWrongAndOk/([7-9]|[1-9][0-9]))( |\$)"
+  skipped="$skipped|(_seed[2-9]|RightOrRefusedNeverWrongAndOk/([7-9]|[1-9][0-9])|LoopStartTest\.[A-Za-z]+/[2-9])( |\$)"
 fi
 cd "$build"
 ctest --output-on-failure -j"$(nproc)" -LE "$labels" -E "$skipped" "$@"
