@@ -23,6 +23,7 @@
 #include "reflection_test.h"
 #include "start_values.h"
 #include "uncertainty.h"
+#include "unexplained_cycles.h"
 
 namespace lprcal {
 
@@ -175,45 +176,6 @@ void deactivate_underdetermined(const Problem& problem, const std::vector<char>&
       }
     }
   }
-}
-
-// Consistency with all the data, not just the ranges kept: a reconstruction
-// in a wrong local minimum fits its own ranges (the residual test removed the
-// rest) but leaves many cycles that no position explains. Returns the share
-// of cycles with three or more ranges to located transponders that neither
-// their located position nor a fresh multilateration explains.
-double unexplained_cycle_share(const Problem& problem, const State& state, double sigma) {
-  const double limit = std::max(4.0 * sigma, 0.1);
-  const internal::RobustLoss loss{Loss::kCauchy, limit};
-  int eligible = 0;
-  int unexplained = 0;
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    const std::vector<internal::Anchor> anchors =
-        internal::anchors_from_transponders(problem, state, k);
-    if (anchors.size() < 3) {
-      continue;
-    }
-    ++eligible;
-    Vec2 point = state.position[k];
-    if (state.position_active[k] == 0) {
-      const internal::LocatedPoint located = internal::locate_point(anchors, loss);
-      if (!located.ok) {
-        ++unexplained;
-        continue;
-      }
-      point = located.best.point;
-    }
-    // Explained: at least three ranges, and most of them, agree with the position.
-    int agreeing = 0;
-    for (const internal::Anchor& a : anchors) {
-      const Vec2 d = point - a.point;
-      agreeing += std::abs(std::sqrt(d.squaredNorm() + a.dz * a.dz) - a.range_m) <= limit;
-    }
-    if (agreeing < 3 || 2 * agreeing < static_cast<int>(anchors.size())) {
-      ++unexplained;
-    }
-  }
-  return eligible > 0 ? static_cast<double>(unexplained) / eligible : 0.0;
 }
 
 }  // namespace
@@ -476,9 +438,10 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
   }
 
   if (summary.termination == TerminationType::kConvergence) {
-    summary.unexplained_cycle_share = unexplained_cycle_share(problem, state, sigma);
-    constexpr double kMaxUnexplained = 0.015;
-    if (summary.unexplained_cycle_share > kMaxUnexplained) {
+    const internal::UnexplainedCycles cycles =
+        internal::count_unexplained_cycles(problem, state, sigma);
+    summary.unexplained_cycle_share = cycles.share();
+    if (cycles.refused()) {
       char detail[200];
       std::snprintf(detail, sizeof detail,
                     "%.0f %% of the cycles with three or more ranges fit no position of the "
@@ -642,10 +605,12 @@ bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
   summary.termination = lm.termination;
   summary.message = lm.message;
   if (summary.termination == TerminationType::kConvergence) {
-    summary.unexplained_cycle_share = unexplained_cycle_share(problem, chosen->state, sigma);
+    summary.unexplained_cycle_share =
+        internal::count_unexplained_cycles(problem, chosen->state, sigma).share();
   }
   if (summary.termination != TerminationType::kConvergence ||
-      summary.unexplained_cycle_share > std::max(before.summary.unexplained_cycle_share, 0.015)) {
+      summary.unexplained_cycle_share >
+          std::max(before.summary.unexplained_cycle_share, internal::kMaxUnexplainedShare)) {
     *chosen = before;
     return false;
   }
