@@ -11,8 +11,8 @@
 // wrong basin is wrong by a little everywhere, so it raises the bias rate it
 // sees, and its chance, with its share (seed site "real" seed 5's wrong scale
 // minimum leaves 2.0 % unexplained against a chance of 3.1 %), while right
-// reconstructions of a straight track leave 2-4 times their chance
-// (docs/solver.md, "Consistency with all the data").
+// reconstructions of a straight track leave up to 4.4 times their chance
+// (docs/solver.md, pipeline step 5, "The limit, measured").
 
 #include <vector>
 
