@@ -833,9 +833,9 @@ class Grower {
   // Their iterations over the whole drive were a fifth of the start's work.
   // Each iteration factorises the reduced system of every located transponder, so on the port
   // they were 72 % of the start (the port's fifteen ran 129 iterations, five of them to the
-  // cap of 12); the first few take most of the decrease and the next round's refinement
-  // resumes from there. Not fewer than 6: with 4 (and 3) loop seed 4 with every real-world
-  // effect grew a wrong layout (6.3 m misfit to the known coordinates), with 5 it did not.
+  // cap of 12); the next round's refinement resumes from where one stops, and with a cap of 6
+  // the benchmark seeds' surveys were unchanged. Not fewer: with 4, loop seed 4 with every
+  // real-world effect grew a wrong layout (6.3 m misfit to the known coordinates); 5 passed.
   void growth_refine() {
     constexpr int kGrowthIterations = 6;
     constexpr double kGrowthFunctionTolerance = 1e-6;
