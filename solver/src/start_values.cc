@@ -831,13 +831,8 @@ class Grower {
   // The refinements between growth rounds only steady what the next round
   // builds on; the last digits of the cost are the final refinement's job.
   // Their iterations over the whole drive were a fifth of the start's work.
-  // Each iteration factorises the reduced system of every located transponder, so on the port
-  // they were 72 % of the start (the port's fifteen ran 129 iterations, five of them to the
-  // cap of 12); the next round's refinement resumes from where one stops, and with a cap of 6
-  // the benchmark seeds' surveys were unchanged. Not fewer: with 4, loop seed 4 with every
-  // real-world effect grew a wrong layout (6.3 m misfit to the known coordinates); 5 passed.
   void growth_refine() {
-    constexpr int kGrowthIterations = 6;
+    constexpr int kGrowthIterations = 12;
     constexpr double kGrowthFunctionTolerance = 1e-6;
     transponders_moved();
     refine(problem_, state_, allowed_, gauge_, loss_.scale, kGrowthIterations, threads_, &state_,
