@@ -551,6 +551,37 @@ TEST(SimulateFrame, StraightTrackIsALine) {
   EXPECT_LT(distance(path.back(), start), 1.0) << "drives back to the start";
 }
 
+// What the large sites' tests check of a drive: how often each transponder is
+// ranged, and the largest distance between two transponders ranged in one cycle.
+struct Locality {
+  std::map<int, int> ranges_of;
+  double widest_cycle_m = 0.0;
+};
+
+Locality locality_of(const Simulation& s) {
+  std::map<long long, TruePosition> transponder;
+  for (const TruePosition& t : s.truth) {
+    transponder[t.key] = t;
+  }
+  Locality locality;
+  std::size_t first = 0;
+  for (std::size_t i = 1; i <= s.drive.ranges.size(); ++i) {
+    if (i < s.drive.ranges.size() && s.drive.ranges[i].cycle == s.drive.ranges[first].cycle) {
+      continue;
+    }
+    for (std::size_t a = first; a < i; ++a) {
+      ++locality.ranges_of[s.drive.ranges[a].transponder];
+      for (std::size_t b = a + 1; b < i; ++b) {
+        locality.widest_cycle_m = std::max(locality.widest_cycle_m,
+                                           distance(transponder.at(s.drive.ranges[a].transponder),
+                                                    transponder.at(s.drive.ranges[b].transponder)));
+      }
+    }
+    first = i;
+  }
+  return locality;
+}
+
 // The speed benchmark's large site: its size, and that it is a port, not one big yard: a cycle
 // ranges only transponders near the antenna, so distant transponders never share a cycle.
 TEST(SimulatePort, SizeAndLocality) {
@@ -558,26 +589,9 @@ TEST(SimulatePort, SizeAndLocality) {
   EXPECT_GE(s.truth.size(), 570u);
   EXPECT_LE(s.truth.size(), 630u);
   EXPECT_EQ(s.truth_trajectory.size(), 200000u);
-  std::map<long long, TruePosition> transponder;
-  for (const TruePosition& t : s.truth) {
-    transponder[t.key] = t;
-  }
-  std::map<int, int> ranges_of;
-  double widest = 0.0;  // largest distance between two transponders of one cycle
-  std::size_t first = 0;
-  for (std::size_t i = 1; i <= s.drive.ranges.size(); ++i) {
-    if (i < s.drive.ranges.size() && s.drive.ranges[i].cycle == s.drive.ranges[first].cycle) {
-      continue;
-    }
-    for (std::size_t a = first; a < i; ++a) {
-      ++ranges_of[s.drive.ranges[a].transponder];
-      for (std::size_t b = a + 1; b < i; ++b) {
-        widest = std::max(widest, distance(transponder.at(s.drive.ranges[a].transponder),
-                                           transponder.at(s.drive.ranges[b].transponder)));
-      }
-    }
-    first = i;
-  }
+  const Locality locality = locality_of(s);
+  const std::map<int, int>& ranges_of = locality.ranges_of;
+  const double widest = locality.widest_cycle_m;
   EXPECT_LE(widest, 2.0 * SimulationOptions{}.max_range_m);
   EXPECT_EQ(ranges_of.size(), s.truth.size()) << "every transponder is ranged";
   for (const auto& [id, count] : ranges_of) {
@@ -602,10 +616,6 @@ TEST(SimulateTerminal, SizeLocalityAndEveryTransponderSeen) {
   EXPECT_LE(s.truth.size(), 2100u);
   EXPECT_EQ(s.truth_trajectory.size(), 60000u);
   EXPECT_EQ(s.site.name, "simulated terminal, seed 1");
-  std::map<long long, TruePosition> transponder;
-  for (const TruePosition& t : s.truth) {
-    transponder[t.key] = t;
-  }
   // The farthest pair spans the grid's diagonal (2154 m) give or take the roadside offsets.
   double diameter = 0.0;
   for (std::size_t a = 0; a < s.truth.size(); a += 7) {
@@ -615,22 +625,9 @@ TEST(SimulateTerminal, SizeLocalityAndEveryTransponderSeen) {
   }
   EXPECT_GT(diameter, 2100.0);
   EXPECT_LT(diameter, 2200.0);
-  std::map<int, int> ranges_of;
-  double widest = 0.0;  // largest distance between two transponders of one cycle
-  std::size_t first = 0;
-  for (std::size_t i = 1; i <= s.drive.ranges.size(); ++i) {
-    if (i < s.drive.ranges.size() && s.drive.ranges[i].cycle == s.drive.ranges[first].cycle) {
-      continue;
-    }
-    for (std::size_t a = first; a < i; ++a) {
-      ++ranges_of[s.drive.ranges[a].transponder];
-      for (std::size_t b = a + 1; b < i; ++b) {
-        widest = std::max(widest, distance(transponder.at(s.drive.ranges[a].transponder),
-                                           transponder.at(s.drive.ranges[b].transponder)));
-      }
-    }
-    first = i;
-  }
+  const Locality locality = locality_of(s);
+  const std::map<int, int>& ranges_of = locality.ranges_of;
+  const double widest = locality.widest_cycle_m;
   EXPECT_LE(widest, 2.0 * SimulationOptions{}.max_range_m);
   EXPECT_EQ(ranges_of.size(), s.truth.size()) << "every transponder is ranged";
   for (const auto& [id, count] : ranges_of) {
