@@ -582,6 +582,17 @@ Locality locality_of(const Simulation& s) {
   return locality;
 }
 
+// A large site's drive: no cycle ranges two transponders farther apart than
+// twice the range limit, and every transponder is ranged at least `min_ranges` times.
+void expect_local_and_every_transponder_ranged(const Simulation& s, int min_ranges) {
+  const Locality locality = locality_of(s);
+  EXPECT_LE(locality.widest_cycle_m, 2.0 * SimulationOptions{}.max_range_m);
+  EXPECT_EQ(locality.ranges_of.size(), s.truth.size()) << "every transponder is ranged";
+  for (const auto& [id, count] : locality.ranges_of) {
+    EXPECT_GE(count, min_ranges) << "transponder " << id;
+  }
+}
+
 // The speed benchmark's large site: its size, and that it is a port, not one big yard: a cycle
 // ranges only transponders near the antenna, so distant transponders never share a cycle.
 TEST(SimulatePort, SizeAndLocality) {
@@ -589,14 +600,7 @@ TEST(SimulatePort, SizeAndLocality) {
   EXPECT_GE(s.truth.size(), 570u);
   EXPECT_LE(s.truth.size(), 630u);
   EXPECT_EQ(s.truth_trajectory.size(), 200000u);
-  const Locality locality = locality_of(s);
-  const std::map<int, int>& ranges_of = locality.ranges_of;
-  const double widest = locality.widest_cycle_m;
-  EXPECT_LE(widest, 2.0 * SimulationOptions{}.max_range_m);
-  EXPECT_EQ(ranges_of.size(), s.truth.size()) << "every transponder is ranged";
-  for (const auto& [id, count] : ranges_of) {
-    EXPECT_GE(count, 30) << "transponder " << id;
-  }
+  expect_local_and_every_transponder_ranged(s, 30);
 }
 
 // The benchmark's largest site (issue 4's 10^6 x 2000): about 2000 transponders over a 2000 m x
@@ -625,14 +629,7 @@ TEST(SimulateTerminal, SizeLocalityAndEveryTransponderSeen) {
   }
   EXPECT_GT(diameter, 2100.0);
   EXPECT_LT(diameter, 2200.0);
-  const Locality locality = locality_of(s);
-  const std::map<int, int>& ranges_of = locality.ranges_of;
-  const double widest = locality.widest_cycle_m;
-  EXPECT_LE(widest, 2.0 * SimulationOptions{}.max_range_m);
-  EXPECT_EQ(ranges_of.size(), s.truth.size()) << "every transponder is ranged";
-  for (const auto& [id, count] : ranges_of) {
-    EXPECT_GE(count, 10) << "transponder " << id;
-  }
+  expect_local_and_every_transponder_ranged(s, 10);
 }
 
 TEST(SimulateOptions, ChosenVisibilityIsHonoured) {
