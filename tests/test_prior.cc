@@ -280,20 +280,6 @@ TEST(PriorSolve, APriorFarOffTheRangesIsNamed) {
   }
 }
 
-TEST(PriorSolve, ARangeCalibrationRefusesPriors) {
-  const Scenario& s = scenario();
-  Site site = s.short_site;
-  site.priors = priors_of(s.first);
-  site.range_offset = RangeOffsetModel::kGlobal;
-  try {
-    solve(s.short_drive, site, SolveOptions{});
-    FAIL() << "priors taken with a range offset to estimate";
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.file(), "short.toml");
-    EXPECT_EQ(e.field(), "calibration");
-  }
-}
-
 TEST(PriorSolve, TheContinuousTimeSolveRefusesPriors) {
   SimulationOptions options;
   options.kind = SiteKind::kHall;
@@ -309,6 +295,193 @@ TEST(PriorSolve, TheContinuousTimeSolveRefusesPriors) {
   } catch (const InputError& e) {
     EXPECT_EQ(e.file(), "first.csv");
     EXPECT_NE(std::string(e.what()).find("continuous time"), std::string::npos) << e.what();
+  }
+}
+
+// A site with a range offset (cable delays) or scale to estimate, surveyed
+// once without two transponders, then extended by a short drive with the
+// first table as priors: the joint calibration estimate takes the priors with
+// their sigmas (range_calibration.cc).
+struct CalibratedScenario {
+  std::map<int, TruePosition> truth;
+  std::vector<int> new_ids;
+  Survey first;
+  Drive short_drive;
+  Site short_site;
+  std::set<int> short_ids;
+};
+
+CalibratedScenario calibrated_scenario(double offset_m, double scale) {
+  CalibratedScenario s;
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 3;
+  options.range_offset_m = offset_m;
+  options.range_scale = scale;
+  const Simulation simulation = simulate(options);
+  for (const TruePosition& p : simulation.truth) {
+    s.truth[static_cast<int>(p.key)] = p;
+  }
+  // The new transponders: the two highest ids without known coordinates.
+  for (auto it = s.truth.rbegin(); it != s.truth.rend() && s.new_ids.size() < 2; ++it) {
+    const TransponderSpec* spec = simulation.site.find(it->first);
+    if (spec == nullptr || (!spec->x_m && !spec->y_m)) {
+      s.new_ids.push_back(it->first);
+    }
+  }
+  const auto is_new = [&](int id) {
+    return std::find(s.new_ids.begin(), s.new_ids.end(), id) != s.new_ids.end();
+  };
+  Site site = simulation.site;
+  site.range_offset = offset_m != 0.0 ? RangeOffsetModel::kGlobal : RangeOffsetModel::kNone;
+  site.range_scale = scale != 1.0;
+  Drive without = simulation.drive;
+  std::erase_if(without.ranges, [&](const RangeMeasurement& r) { return is_new(r.transponder); });
+  Site first_site = site;
+  std::erase_if(first_site.transponders, [&](const TransponderSpec& t) { return is_new(t.id); });
+  s.first = solve(without, first_site, SolveOptions{});
+
+  // A tenth of the drive, centred where the new transponders answer most.
+  std::vector<std::int64_t> cycles;
+  std::int64_t last_cycle = 0;
+  for (const RangeMeasurement& r : simulation.drive.ranges) {
+    if (is_new(r.transponder)) {
+      cycles.push_back(r.cycle);
+    }
+    last_cycle = std::max(last_cycle, r.cycle);
+  }
+  std::nth_element(cycles.begin(), cycles.begin() + cycles.size() / 2, cycles.end());
+  const std::int64_t centre = cycles[cycles.size() / 2];
+  const std::int64_t half = last_cycle / 20;
+  s.short_drive = simulation.drive;
+  s.short_drive.source = "short.csv";
+  std::erase_if(s.short_drive.ranges, [&](const RangeMeasurement& r) {
+    return r.cycle < centre - half || r.cycle > centre + half;
+  });
+  for (const RangeMeasurement& r : s.short_drive.ranges) {
+    s.short_ids.insert(r.transponder);
+  }
+  s.short_site = site;
+  s.short_site.source = "short.toml";
+  std::erase_if(s.short_site.transponders,
+                [&](const TransponderSpec& t) { return s.short_ids.count(t.id) == 0; });
+  for (TransponderSpec& t : s.short_site.transponders) {
+    t.x_m.reset();
+    t.y_m.reset();
+  }
+  return s;
+}
+
+const CalibratedScenario& offset_scenario() {
+  static const CalibratedScenario built = calibrated_scenario(0.2, 1.0);
+  return built;
+}
+
+const CalibratedScenario& scale_scenario() {
+  static const CalibratedScenario built = calibrated_scenario(0.0, 1.002);
+  return built;
+}
+
+const RangeCalibrationResult* calibration_of(const Survey& survey, const std::string& name) {
+  for (const RangeCalibrationResult& r : survey.range_calibration) {
+    if (r.name == name) {
+      return &r;
+    }
+  }
+  return nullptr;
+}
+
+void expect_extended_with_calibration(const CalibratedScenario& s, const std::string& name,
+                                      double truth) {
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  for (int id : s.new_ids) {
+    ASSERT_EQ(s.short_ids.count(id), 1U) << "the short drive must range new transponder " << id;
+  }
+  ASSERT_LT(s.short_ids.size(), s.truth.size()) << "the short drive must leave some out";
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  const Survey survey = solve(s.short_drive, site, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence);
+
+  const RangeCalibrationResult* estimated = calibration_of(survey, name);
+  ASSERT_NE(estimated, nullptr) << survey.summary.calibration;
+  std::printf("%s: %.6f +- %.6f (truth %.6f); first survey: %s\n", name.c_str(), estimated->value,
+              estimated->sigma, truth, s.first.summary.calibration.c_str());
+  EXPECT_GT(estimated->sigma, 0.0);
+  EXPECT_LE(std::abs(estimated->value - truth), 3.0 * estimated->sigma);
+
+  for (int id : s.new_ids) {
+    const TransponderResult* added = row_of(survey, id);
+    ASSERT_NE(added, nullptr) << id;
+    const TruePosition& p = s.truth.at(id);
+    const double error = std::hypot(added->x_m - p.x_m, added->y_m - p.y_m);
+    std::printf("new transponder %d: error %.4f m, radius95 %.4f m, status %s\n", id, error,
+                added->error_radius95_m, to_string(added->status));
+    EXPECT_EQ(added->status, TransponderStatus::kOk) << id;
+    EXPECT_LE(error, site.tolerance_m) << id;
+  }
+
+  // The priors are in the joint covariance: an old transponder is reported no
+  // less certain than its table said (without the new drive), and consistent
+  // with it.
+  int old = 0;
+  double worst_ratio = 0.0;
+  const double inflation = std::sqrt(std::max(1.0, survey.summary.variance_factor));
+  for (const TransponderPrior& prior : site.priors) {
+    const TransponderResult* row = row_of(survey, prior.id);
+    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
+        !(prior.sigma_y_m > 0.0) || s.short_ids.count(prior.id) == 0) {
+      continue;
+    }
+    ++old;
+    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
+    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
+    EXPECT_GT(row->sigma_x_m, 0.0) << prior.id;
+    // Up to the solve's own inflation of every sigma by its residuals.
+    const double x_ratio = row->sigma_x_m / inflation / prior.sigma_x_m;
+    const double y_ratio = row->sigma_y_m / inflation / prior.sigma_y_m;
+    EXPECT_LE(x_ratio, 1.0001) << prior.id;
+    EXPECT_LE(y_ratio, 1.0001) << prior.id;
+    worst_ratio = std::max({worst_ratio, x_ratio, y_ratio});
+  }
+  std::printf(
+      "%d old transponders with priors; largest sigma / inflation / prior sigma %.3f; variance "
+      "factor %.2f; %.2f s\n",
+      old, worst_ratio, survey.summary.variance_factor, survey.summary.total_seconds);
+  EXPECT_GE(old, 3);
+}
+
+TEST(PriorCalibration, ARangeOffsetIsEstimatedWithThePriorsOfAnEarlierSurvey) {
+  expect_extended_with_calibration(offset_scenario(), "range offset", 0.2);
+}
+
+TEST(PriorCalibration, ARangeScaleIsEstimatedWithThePriorsOfAnEarlierSurvey) {
+  expect_extended_with_calibration(scale_scenario(), "range scale", 1.002);
+}
+
+TEST(PriorCalibration, APriorFarOffTheRangesIsNamedWithARangeOffsetToEstimate) {
+  const CalibratedScenario& s = offset_scenario();
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  TransponderPrior* moved = nullptr;
+  for (TransponderPrior& prior : site.priors) {
+    if (s.short_ids.count(prior.id) != 0 && prior.sigma_x_m > 0.0 && prior.sigma_y_m > 0.0) {
+      moved = &prior;
+    }
+  }
+  ASSERT_NE(moved, nullptr);
+  moved->x_m += 1.0;
+  try {
+    const Survey survey = solve(s.short_drive, site, SolveOptions{});
+    FAIL() << "a prior 1 m off the ranges was absorbed: " << survey.summary.one_line();
+  } catch (const InputError& e) {
+    std::printf("%s\n", e.what());
+    EXPECT_EQ(e.file(), "first.csv");
+    EXPECT_EQ(e.line(), moved->source_line);
+    EXPECT_EQ(e.field(), "x_m");
+    EXPECT_NE(std::string(e.what()).find("prior"), std::string::npos) << e.what();
   }
 }
 

@@ -79,7 +79,10 @@ Layout make_layout(const Problem& problem, const Site& site, const State& state,
       continue;
     }
     for (int c = 0; c < 2; ++c) {
-      if (!problem.fixed[t][c]) {
+      // A prior coordinate is an unknown with its prior residual (add_prior_terms),
+      // as in the per-cycle solve: held exactly, it would be left out of the
+      // covariance and its error would go into the offset and scale.
+      if (!problem.fixed[t][c] || problem.has_prior(t, c)) {
         layout.coordinate[2 * t + c] = layout.size++;
       }
     }
@@ -138,15 +141,41 @@ struct Linearized {
   double cost = 0.0;
 };
 
+// The prior residuals w (x - x_prior) of the estimated prior coordinates, in
+// metres of range (Problem::prior_weight): Gaussian, not robust, as in
+// prior_cost (objectives.cc). Adds their cost and, where given, their
+// gradient and information on the reduced unknowns.
+double add_prior_terms(const Problem& problem, const Layout& layout, const State& state,
+                       Eigen::VectorXd* gradient, Eigen::MatrixXd* information) {
+  double cost = 0.0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      const int index = layout.coordinate[2 * t + c];
+      if (index < 0 || !problem.has_prior(t, c)) {
+        continue;
+      }
+      const double w = problem.prior_weight[t][c];
+      const double e = w * (state.transponder[t](c) - problem.known[t](c));
+      cost += 0.5 * e * e;
+      if (gradient != nullptr) {
+        (*gradient)(index) += w * e;
+        (*information)(index, index) += w * w;
+      }
+    }
+  }
+  return cost;
+}
+
 bool used(const Problem& problem, const State& state, const std::vector<char>& allowed, int o,
           int k) {
   return allowed[o] != 0 && state.position_active[k] != 0 &&
          state.transponder_active[problem.obs[o].transponder] != 0;
 }
 
-double total_cost(const Problem& raw, const State& state, const RangeCalibration& calibration,
-                  const std::vector<char>& allowed, const RobustLoss& loss) {
-  double cost = 0.0;
+double total_cost(const Problem& raw, const Layout& layout, const State& state,
+                  const RangeCalibration& calibration, const std::vector<char>& allowed,
+                  const RobustLoss& loss) {
+  double cost = add_prior_terms(raw, layout, state, nullptr, nullptr);
   for (int k = 0; k < raw.num_cycles(); ++k) {
     for (int o = raw.cycle_begin[k]; o < raw.cycle_begin[k + 1]; ++o) {
       if (!used(raw, state, allowed, o, k)) {
@@ -260,6 +289,8 @@ bool linearize(const Problem& raw, const Layout& layout, const State& state,
       slot[index] = -1;
     }
   }
+  // The priors touch no position: they join after the elimination.
+  out->cost += add_prior_terms(raw, layout, state, &gradient, &out->reduced);
   // The damping of the reduced unknowns is added after the elimination, on
   // the diagonal of the undamped information (Marquardt's scaling).
   out->rhs = -gradient;
@@ -346,7 +377,7 @@ RangeCalibrationEstimate estimate_range_calibration(const Problem& raw, const Si
     State trial = *state;
     RangeCalibration trial_calibration = *calibration;
     apply_step(raw, layout, system, dx, &trial, &trial_calibration);
-    const double trial_cost = total_cost(raw, trial, trial_calibration, allowed, loss);
+    const double trial_cost = total_cost(raw, layout, trial, trial_calibration, allowed, loss);
     if (std::isfinite(trial_cost) && trial_cost <= cost) {
       const double decrease = cost - trial_cost;
       *state = std::move(trial);

@@ -56,6 +56,8 @@ struct RangeCalibrationEstimate {
 // Joint Gauss-Newton/Levenberg-Marquardt over the free transponder
 // coordinates, the active positions and the calibration, on the allowed
 // ranges of `raw` (ranges as measured), from `state` and `calibration`.
+// Prior coordinates (Problem::has_prior) are unknowns with their prior
+// residuals, so the covariance has the priors in it.
 // Updates both. `variance_factor` scales the reported sigmas (>= 1).
 RangeCalibrationEstimate estimate_range_calibration(const Problem& raw, const Site& site,
                                                     const std::vector<char>& allowed,

@@ -773,13 +773,6 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
     }
     return internal::solve_continuous(drive, site, odometry, options, progress);
   }
-  if (!site.priors.empty() && (site.range_offset != RangeOffsetModel::kNone || site.range_scale)) {
-    // The joint calibration estimate (range_calibration.cc) would hold the
-    // priors exactly and its covariance would leave them out.
-    throw InputError(site.source.empty() ? "site" : site.source, 0, "calibration",
-                     "priors (--prior) are not combined with a range offset or scale estimate "
-                     "yet: set range_offset = \"none\" and range_scale = false");
-  }
   return internal::solve_per_cycle(drive, site, options, progress, true);
 }
 
@@ -920,6 +913,15 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
 
   if (chosen.summary.termination == TerminationType::kConvergence) {
     settle_sides_of_partly_known(problem, site, options, &chosen);
+  } else if (has_priors(problem) && has_state(problem, chosen) &&
+             chosen.summary.unexplained_cycle_share > 0.0) {
+    // A prior held wrong by its tight sigma (a transponder moved since the
+    // earlier survey) can bend a refined reconstruction until cycles fit no
+    // position, and it is refused for that (a tenth of hall seed 3 with an
+    // offset to estimate and one prior 1 m off: 2 % of the cycles). The
+    // survey is refused either way; the prior the ranges contradict is the
+    // reason to name.
+    check_known_coordinates(problem, site, options, chosen.state);
   }
   if (chosen.summary.termination == TerminationType::kConvergence) {
     check_known_coordinates(problem, site, options, chosen.state);
