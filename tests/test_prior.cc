@@ -280,21 +280,157 @@ TEST(PriorSolve, APriorFarOffTheRangesIsNamed) {
   }
 }
 
-TEST(PriorSolve, TheContinuousTimeSolveRefusesPriors) {
-  SimulationOptions options;
-  options.kind = SiteKind::kHall;
-  options.seed = 3;
-  options.asynchronous = true;
-  const Simulation simulation = simulate(options);
-  Site site = simulation.site;
-  site.priors.push_back(TransponderPrior{simulation.site.transponders.front().id, 0.0, 0.0, 0.01,
-                                         0.01, "first.csv", 2});
+// An asynchronous drive (no cycle column) is solved in continuous time
+// (continuous_trajectory.cc): its priors are unknowns with their residuals
+// there too. The hall surveyed once without its new transponder, then a
+// tenth of the drive (by time) around where that one answers, with the first
+// table as priors and no known coordinates in the short site file.
+struct ContinuousScenario {
+  std::map<int, TruePosition> truth;
+  int new_id = 0;
+  Survey first;
+  Drive short_drive;
+  Site short_site;
+  std::set<int> short_ids;
+};
+
+const ContinuousScenario& continuous_scenario() {
+  static const ContinuousScenario built = [] {
+    ContinuousScenario s;
+    SimulationOptions options;
+    options.kind = SiteKind::kHall;
+    options.seed = 3;
+    options.asynchronous = true;
+    const Simulation simulation = simulate(options);
+    for (const TruePosition& p : simulation.truth) {
+      s.truth[static_cast<int>(p.key)] = p;
+    }
+    for (const auto& [id, p] : s.truth) {
+      const TransponderSpec* spec = simulation.site.find(id);
+      if (spec == nullptr || (!spec->x_m && !spec->y_m)) {
+        s.new_id = id;
+      }
+    }
+    Drive without = simulation.drive;
+    std::erase_if(without.ranges,
+                  [&](const RangeMeasurement& r) { return r.transponder == s.new_id; });
+    Site first_site = simulation.site;
+    std::erase_if(first_site.transponders,
+                  [&](const TransponderSpec& t) { return t.id == s.new_id; });
+    s.first = solve(without, first_site, SolveOptions{});
+
+    std::vector<double> times;
+    double last_time = 0.0;
+    double first_time = simulation.drive.ranges.front().time_s;
+    for (const RangeMeasurement& r : simulation.drive.ranges) {
+      if (r.transponder == s.new_id) {
+        times.push_back(r.time_s);
+      }
+      last_time = std::max(last_time, r.time_s);
+      first_time = std::min(first_time, r.time_s);
+    }
+    std::nth_element(times.begin(), times.begin() + times.size() / 2, times.end());
+    const double centre = times[times.size() / 2];
+    const double half = (last_time - first_time) / 20.0;
+    s.short_drive = simulation.drive;
+    s.short_drive.source = "short.csv";
+    std::erase_if(s.short_drive.ranges, [&](const RangeMeasurement& r) {
+      return r.time_s < centre - half || r.time_s > centre + half;
+    });
+    for (const RangeMeasurement& r : s.short_drive.ranges) {
+      s.short_ids.insert(r.transponder);
+    }
+    s.short_site = simulation.site;
+    s.short_site.source = "short.toml";
+    std::erase_if(s.short_site.transponders,
+                  [&](const TransponderSpec& t) { return s.short_ids.count(t.id) == 0; });
+    for (TransponderSpec& t : s.short_site.transponders) {
+      t.x_m.reset();
+      t.y_m.reset();
+    }
+    return s;
+  }();
+  return built;
+}
+
+TEST(ContinuousPrior, AnAsynchronousShortDriveLocatesTheNewTransponderWithThePriors) {
+  const ContinuousScenario& s = continuous_scenario();
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  ASSERT_FALSE(s.short_drive.has_cycle);
+  ASSERT_EQ(s.short_ids.count(s.new_id), 1U);
+  ASSERT_LT(s.short_ids.size(), s.truth.size()) << "the short drive must leave some out";
+  // Without priors the short site has no frame, and no odometry gives one.
+  EXPECT_THROW(solve(s.short_drive, s.short_site, SolveOptions{}), InputError);
+
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  const Survey survey = solve(s.short_drive, site, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  const TransponderResult* added = row_of(survey, s.new_id);
+  ASSERT_NE(added, nullptr);
+  const TruePosition& truth = s.truth.at(s.new_id);
+  const double error = std::hypot(added->x_m - truth.x_m, added->y_m - truth.y_m);
+  std::printf(
+      "asynchronous short drive: %zu ranges, %zu transponders; new transponder %d: error %.4f m, "
+      "radius95 %.4f m, status %s; variance factor %.2f; %.2f s\n",
+      s.short_drive.ranges.size(), s.short_ids.size(), s.new_id, error, added->error_radius95_m,
+      to_string(added->status), survey.summary.variance_factor, survey.summary.total_seconds);
+  EXPECT_EQ(added->status, TransponderStatus::kOk);
+  EXPECT_LE(error, site.tolerance_m);
+
+  const double inflation = std::sqrt(std::max(1.0, survey.summary.variance_factor));
+  int old = 0;
+  double worst_ratio = 0.0;
+  double worst_move = 0.0;
+  for (const TransponderPrior& prior : site.priors) {
+    const TransponderResult* row = row_of(survey, prior.id);
+    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
+        !(prior.sigma_y_m > 0.0) || s.short_ids.count(prior.id) == 0) {
+      continue;
+    }
+    ++old;
+    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
+    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
+    // The prior is in the covariance: a sigma, and none above the prior's
+    // own (up to the solve's inflation by its residuals).
+    EXPECT_GT(row->sigma_x_m, 0.0) << prior.id;
+    const double x_ratio = row->sigma_x_m / inflation / prior.sigma_x_m;
+    const double y_ratio = row->sigma_y_m / inflation / prior.sigma_y_m;
+    EXPECT_LE(x_ratio, 1.0001) << prior.id;
+    EXPECT_LE(y_ratio, 1.0001) << prior.id;
+    worst_ratio = std::max({worst_ratio, x_ratio, y_ratio});
+    worst_move = std::max({worst_move, std::abs(row->x_m - prior.x_m) / prior.sigma_x_m,
+                           std::abs(row->y_m - prior.y_m) / prior.sigma_y_m});
+  }
+  std::printf(
+      "%d old transponders with priors: largest sigma / inflation / prior sigma %.3f, largest "
+      "move %.2f prior sigmas\n",
+      old, worst_ratio, worst_move);
+  EXPECT_GE(old, 3);
+}
+
+TEST(ContinuousPrior, APriorFarOffTheRangesIsNamed) {
+  const ContinuousScenario& s = continuous_scenario();
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  TransponderPrior* moved = nullptr;
+  for (TransponderPrior& prior : site.priors) {
+    if (s.short_ids.count(prior.id) != 0 && prior.sigma_x_m > 0.0 && prior.sigma_y_m > 0.0) {
+      moved = &prior;
+    }
+  }
+  ASSERT_NE(moved, nullptr);
+  moved->x_m += 1.0;
   try {
-    solve(simulation.drive, site, SolveOptions{});
-    FAIL() << "priors taken by the continuous-time solve";
+    const Survey survey = solve(s.short_drive, site, SolveOptions{});
+    FAIL() << "a prior 1 m off the ranges was absorbed: " << survey.summary.one_line();
   } catch (const InputError& e) {
+    std::printf("%s\n", e.what());
     EXPECT_EQ(e.file(), "first.csv");
-    EXPECT_NE(std::string(e.what()).find("continuous time"), std::string::npos) << e.what();
+    EXPECT_EQ(e.line(), moved->source_line);
+    EXPECT_EQ(e.field(), "x_m");
+    EXPECT_NE(std::string(e.what()).find("prior"), std::string::npos) << e.what();
   }
 }
 

@@ -97,6 +97,11 @@ struct Model {
   std::vector<std::array<bool, 2>> fixed;  // held coordinates (known or frame gauge)
   std::vector<Vec2> held;                  // values of held coordinates
   std::vector<char> known_fully;           // fully known from the site file
+  // Per coordinate: the sigma of a prior (Site::priors) on it, 0: none. Its
+  // value is in `held`; held like a known coordinate for the start, an
+  // unknown with the residual (x - held) / sigma in the solve.
+  std::vector<std::array<double, 2>> prior_sigma;
+  std::vector<int> prior_row;  // index into Site::priors, -1: none
   std::vector<double> knot_time;
   std::vector<Relative> odometry;  // per interval; empty: motion prior
   bool with_heading = false;
@@ -245,6 +250,23 @@ class Builder {
         add(layout_.offset_column[offset_index(model_, o.transponder)], f);
       }
       finish_row(-f * e);
+    }
+    // Priors: Gaussian, not robust (as in the per-cycle solve), so a wrong
+    // prior pulls visibly instead of sliding into the loss's tail.
+    for (std::size_t t = 0; t < model_.ids.size(); ++t) {
+      for (int a = 0; a < 2; ++a) {
+        const int column = layout_.transponder_column[t][a];
+        const double s = model_.prior_sigma[t][a];
+        if (column < 0 || !(s > 0.0)) {
+          continue;
+        }
+        const double r = (values.transponder[t](a) - model_.held[t](a)) / s;
+        cost += r * r;
+        if (out != nullptr) {
+          add(column, 1.0 / s);
+          finish_row(r);
+        }
+      }
     }
     if (!model_.odometry.empty()) {
       for (int k = 0; k + 1 < model_.num_knots(); ++k) {
@@ -558,6 +580,69 @@ void move_to_stated_frame(const std::array<int, 3>& gauge, bool mirror_allowed, 
   }
 }
 
+// Iterations of the refinement that screens each freed prior.
+constexpr int kPriorScreenIterations = 4;
+
+// A prior the ranges contradict (a transponder moved since the earlier
+// survey) is held by its tight sigma and bends the path to it. Freed one at
+// a time from the solution, each prior coordinate is placed by the ranges
+// alone; one that lands more than max(tolerance, 10 sigma) from its prior is
+// named with its table's file, line and field, as the per-cycle solve does.
+void check_priors(const Model& model, const Layout& layout, const Site& site,
+                  const SolveOptions& options, const Values& solved) {
+  const double limit = std::max(site.tolerance_m, 10.0 * model.sigma);
+  SolveOptions screen_options = options;
+  screen_options.max_iterations = std::min(options.max_iterations, kPriorScreenIterations);
+  // Over every range, with the robust loss: the residual test has thrown out
+  // the ranges of a transponder held 1 m off, and without them the freed
+  // coordinate would stay where it is held.
+  Model freed = model;
+  for (RangeObs& o : freed.obs) {
+    o.allowed = true;
+  }
+  int worst_t = -1;
+  int worst_c = 0;
+  double worst_by = 0.0;
+  for (std::size_t t = 0; t < model.ids.size(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      if (layout.transponder_column[t][c] < 0 || !(model.prior_sigma[t][c] > 0.0)) {
+        continue;
+      }
+      freed.prior_sigma[t][c] = 0.0;
+      Values values = solved;
+      LmOutcome lm = levenberg_marquardt(freed, layout, screen_options, &values);
+      // Unconverged within half the limit: refined on, so a borderline move is judged converged.
+      if (lm.termination == TerminationType::kNoConvergence &&
+          std::abs(values.transponder[t](c) - model.held[t](c)) > 0.5 * limit) {
+        lm = levenberg_marquardt(freed, layout, options, &values);
+      }
+      freed.prior_sigma[t][c] = model.prior_sigma[t][c];
+      if (lm.termination == TerminationType::kFailure || !values.transponder[t].allFinite()) {
+        continue;
+      }
+      const double by = values.transponder[t](c) - model.held[t](c);
+      if (std::abs(by) > limit && std::abs(by) > std::abs(worst_by)) {
+        worst_t = static_cast<int>(t);
+        worst_c = c;
+        worst_by = by;
+      }
+    }
+  }
+  if (worst_t < 0) {
+    return;
+  }
+  const TransponderPrior& prior = site.priors[static_cast<std::size_t>(model.prior_row[worst_t])];
+  const char* axis = worst_c == 0 ? "x" : "y";
+  char detail[320];
+  std::snprintf(detail, sizeof detail,
+                "transponder %d: the ranges put %s at %.3f m, %.3f m from the prior %.3f m (limit "
+                "%.3f m): a wrong or moved transponder since the earlier survey",
+                model.ids[worst_t], axis, model.held[worst_t](worst_c) + worst_by, worst_by,
+                model.held[worst_t](worst_c), limit);
+  throw InputError(name_of(prior.source, "prior"), prior.source_line, std::string(axis) + "_m",
+                   detail);
+}
+
 }  // namespace
 
 // Start values of a drive without odometry: its ranges gathered into short
@@ -725,6 +810,41 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
       known_transponders += (spec->x_m || spec->y_m) ? 1 : 0;
       model.known_fully[t] = (spec->x_m && spec->y_m) ? 1 : 0;
     }
+  }
+  // A prior fills the axes the site file leaves free and counts as known for
+  // the frame and the start values; a sigma of 0 is held exactly.
+  model.prior_sigma.assign(num_t, {0.0, 0.0});
+  model.prior_row.assign(num_t, -1);
+  for (std::size_t i = 0; i < site.priors.size(); ++i) {
+    const TransponderPrior& prior = site.priors[i];
+    const auto it = dense.find(prior.id);
+    if (it == dense.end()) {
+      continue;  // not in the drive: nothing to re-estimate
+    }
+    const int t = it->second;
+    const bool had_known = model.fixed[t][0] || model.fixed[t][1];
+    const double value[2] = {prior.x_m, prior.y_m};
+    const double sigma[2] = {prior.sigma_x_m, prior.sigma_y_m};
+    for (int c = 0; c < 2; ++c) {
+      if (model.fixed[t][c]) {
+        continue;
+      }
+      if (!std::isfinite(value[c]) || !(sigma[c] >= 0.0) || !std::isfinite(sigma[c])) {
+        throw InputError(name_of(prior.source, "prior"), prior.source_line, c == 0 ? "x_m" : "y_m",
+                         "a prior needs a finite position and a sigma >= 0 m");
+      }
+      model.fixed[t][c] = true;
+      model.held[t](c) = value[c];
+      model.prior_sigma[t][c] = sigma[c];
+      model.prior_row[t] = static_cast<int>(i);
+      ++(c == 0 ? known_x : known_y);
+    }
+    known_transponders += !had_known && model.prior_row[t] >= 0 ? 1 : 0;
+    model.known_fully[t] = model.fixed[t][0] && model.fixed[t][1] &&
+                                   !(model.prior_sigma[t][0] > 0.0) &&
+                                   !(model.prior_sigma[t][1] > 0.0)
+                               ? 1
+                               : 0;
   }
   const bool free_frame = known_x == 0 && known_y == 0;
   if (!free_frame && !(known_x >= 2 && known_y >= 2 && known_transponders >= 3)) {
@@ -972,6 +1092,10 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
       if (model.fixed[t][c]) {
         values.transponder[t](c) = model.held[t](c);
       }
+      // From its prior value on, a prior coordinate is an unknown with its residual.
+      if (placed[t] != 0 && model.prior_sigma[t][c] > 0.0) {
+        model.fixed[t][c] = false;
+      }
     }
   }
   const double start_seconds = seconds_since(started);
@@ -1000,6 +1124,9 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
       break;
     }
     lm = levenberg_marquardt(model, layout, options, &values);
+  }
+  if (lm.termination == TerminationType::kConvergence) {
+    check_priors(model, layout, site, options, values);
   }
   const double refine_seconds = seconds_since(refine_started);
   report("covariance", 0.9);
@@ -1076,9 +1203,22 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
   // the variance factor is taken from the range residuals against the unknowns
   // they bring (transponders and corrections), a conservative count.
   const int range_unknowns = static_cast<int>(wanted.size());
-  const int redundancy = total_used - range_unknowns;
+  // Each prior coordinate estimated is one more observation, in metres of range.
+  int prior_residuals = 0;
+  double prior_squares = 0.0;
+  for (int t = 0; t < num_t; ++t) {
+    for (int c = 0; c < 2; ++c) {
+      if (layout.transponder_column[t][c] >= 0 && model.prior_sigma[t][c] > 0.0) {
+        const double e =
+            model.sigma * (values.transponder[t](c) - model.held[t](c)) / model.prior_sigma[t][c];
+        ++prior_residuals;
+        prior_squares += e * e;
+      }
+    }
+  }
+  const int redundancy = total_used + prior_residuals - range_unknowns;
   const double sigma0_squared =
-      redundancy > 0 ? total_squares / redundancy : model.sigma * model.sigma;
+      redundancy > 0 ? (total_squares + prior_squares) / redundancy : model.sigma * model.sigma;
   summary.variance_factor = sigma0_squared / (model.sigma * model.sigma);
   const double inflation = std::max(1.0, summary.variance_factor);
 

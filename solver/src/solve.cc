@@ -757,14 +757,6 @@ Survey solve(const Drive& drive, const Site& site, const Odometry* odometry,
                      invalid.substr(invalid.find(':') + 2));
   }
   if (internal::use_continuous_solver(drive, odometry)) {
-    if (!site.priors.empty()) {
-      // The continuous-time model holds known coordinates its own way
-      // (continuous_trajectory.cc) and has no prior residuals yet.
-      throw InputError(site.priors.front().source.empty() ? "prior" : site.priors.front().source, 0,
-                       "",
-                       "priors (--prior) are taken by the per-cycle solve only; this drive is "
-                       "solved in continuous time (no cycle column, or odometry given)");
-    }
     if (drive.parts.size() > 1) {
       // One continuous path would join the drives across the gap between them.
       throw InputError(drive.source.empty() ? "drive" : drive.source, 0, "",
