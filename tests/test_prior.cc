@@ -409,6 +409,36 @@ TEST(ContinuousPrior, AnAsynchronousShortDriveLocatesTheNewTransponderWithThePri
   EXPECT_GE(old, 3);
 }
 
+TEST(ContinuousPrior, AnotherVehiclesRangeOffsetIsEstimatedWithThePriors) {
+  // The short drive by another vehicle: its cables add 0.2 m to every range.
+  const ContinuousScenario& s = continuous_scenario();
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  Drive drive = s.short_drive;
+  for (RangeMeasurement& r : drive.ranges) {
+    r.range_m += 0.2;
+  }
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  site.range_offset = RangeOffsetModel::kGlobal;
+  const Survey survey = solve(drive, site, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  ASSERT_EQ(survey.range_calibration.size(), 1U);
+  const RangeCalibrationResult& offset = survey.range_calibration.front();
+  const TransponderResult* added = row_of(survey, s.new_id);
+  ASSERT_NE(added, nullptr);
+  const TruePosition& truth = s.truth.at(s.new_id);
+  const double error = std::hypot(added->x_m - truth.x_m, added->y_m - truth.y_m);
+  std::printf(
+      "range offset %.4f +- %.4f m (truth 0.2); new transponder %d: error %.4f m, "
+      "radius95 %.4f m, status %s\n",
+      offset.value, offset.sigma, s.new_id, error, added->error_radius95_m,
+      to_string(added->status));
+  EXPECT_GT(offset.sigma, 0.0);
+  EXPECT_LE(std::abs(offset.value - 0.2), 3.0 * offset.sigma);
+  EXPECT_EQ(added->status, TransponderStatus::kOk);
+  EXPECT_LE(error, site.tolerance_m);
+}
+
 TEST(ContinuousPrior, APriorFarOffTheRangesIsNamed) {
   const ContinuousScenario& s = continuous_scenario();
   ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
