@@ -439,6 +439,73 @@ TEST(ContinuousPrior, AnotherVehiclesRangeOffsetIsEstimatedWithThePriors) {
   EXPECT_LE(error, site.tolerance_m);
 }
 
+TEST(ContinuousPrior, AShortDriveWithOdometryIsPutIntoThePriorsFrame) {
+  // The per-cycle short drive of the hall with the vehicle's odometry (here
+  // the simulated path's own steps): solved in continuous time, dead
+  // reckoning from its own origin, moved onto the priors' frame.
+  const Scenario& s = scenario();
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  double begin = s.short_drive.ranges.front().time_s;
+  double end = begin;
+  for (const RangeMeasurement& r : s.short_drive.ranges) {
+    begin = std::min(begin, r.time_s);
+    end = std::max(end, r.time_s);
+  }
+  Odometry odometry;
+  odometry.source = "odometry.csv";
+  double previous_direction = 0.0;
+  const std::vector<TruePosition>& path = s.simulation.truth_trajectory;
+  for (std::size_t i = 0; i < path.size(); ++i) {
+    if (path[i].time_s < begin - 1.0 || path[i].time_s > end + 1.0) {
+      continue;
+    }
+    OdometryStep step;
+    step.time_s = path[i].time_s;
+    if (!odometry.steps.empty()) {
+      const TruePosition& q = path[i - 1];
+      step.distance_m = std::hypot(path[i].x_m - q.x_m, path[i].y_m - q.y_m);
+      const double direction = step.distance_m > 1e-6
+                                   ? std::atan2(path[i].y_m - q.y_m, path[i].x_m - q.x_m)
+                                   : previous_direction;
+      step.heading_change_rad =
+          odometry.steps.size() > 1
+              ? std::remainder(direction - previous_direction, 2.0 * std::acos(-1.0))
+              : 0.0;
+      previous_direction = direction;
+    }
+    odometry.steps.push_back(step);
+  }
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  const Survey survey = solve(s.short_drive, site, &odometry, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  EXPECT_EQ(survey.summary.objective, "range, continuous time");
+  EXPECT_TRUE(survey.free_frame.empty()) << survey.free_frame;
+  const TransponderResult* added = row_of(survey, s.new_id);
+  ASSERT_NE(added, nullptr);
+  const TruePosition& truth = s.truth.at(s.new_id);
+  const double error = std::hypot(added->x_m - truth.x_m, added->y_m - truth.y_m);
+  std::printf(
+      "with odometry (%zu steps): new transponder %d: error %.4f m, radius95 %.4f m, "
+      "status %s; %.2f s\n",
+      odometry.steps.size(), s.new_id, error, added->error_radius95_m, to_string(added->status),
+      survey.summary.total_seconds);
+  EXPECT_EQ(added->status, TransponderStatus::kOk);
+  EXPECT_LE(error, site.tolerance_m);
+  int old = 0;
+  for (const TransponderPrior& prior : site.priors) {
+    const TransponderResult* row = row_of(survey, prior.id);
+    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
+        !(prior.sigma_y_m > 0.0) || s.short_ids.count(prior.id) == 0) {
+      continue;
+    }
+    ++old;
+    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
+    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
+  }
+  EXPECT_GE(old, 3);
+}
+
 TEST(ContinuousPrior, APriorFarOffTheRangesIsNamed) {
   const ContinuousScenario& s = continuous_scenario();
   ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();

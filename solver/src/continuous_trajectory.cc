@@ -1051,6 +1051,12 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     std::vector<double> b;
     std::vector<Eigen::RowVector4d> rows;
     for (int t = 0; t < num_t; ++t) {
+      // A transponder the start did not locate has no start value to fit
+      // (a short drive with priors on transponders it barely ranges: their
+      // zeros turned the fit and left the path 77 m off).
+      if (placed[t] == 0) {
+        continue;
+      }
       const Vec2 s = values.transponder[t];
       // x' = c*x - s*y + tx ; y' = s*x + c*y + ty  (c, s free: a similarity,
       // then normalised to a rotation)
