@@ -280,35 +280,441 @@ TEST(PriorSolve, APriorFarOffTheRangesIsNamed) {
   }
 }
 
-TEST(PriorSolve, ARangeCalibrationRefusesPriors) {
-  const Scenario& s = scenario();
+// An asynchronous drive (no cycle column) is solved in continuous time
+// (continuous_trajectory.cc): its priors are unknowns with their residuals
+// there too. The hall surveyed once without its new transponder, then a
+// tenth of the drive (by time) around where that one answers, with the first
+// table as priors and no known coordinates in the short site file.
+struct ContinuousScenario {
+  std::map<int, TruePosition> truth;
+  int new_id = 0;
+  Survey first;
+  Drive short_drive;
+  Site short_site;
+  std::set<int> short_ids;
+};
+
+const ContinuousScenario& continuous_scenario() {
+  static const ContinuousScenario built = [] {
+    ContinuousScenario s;
+    SimulationOptions options;
+    options.kind = SiteKind::kHall;
+    options.seed = 3;
+    options.asynchronous = true;
+    const Simulation simulation = simulate(options);
+    for (const TruePosition& p : simulation.truth) {
+      s.truth[static_cast<int>(p.key)] = p;
+    }
+    for (const auto& [id, p] : s.truth) {
+      const TransponderSpec* spec = simulation.site.find(id);
+      if (spec == nullptr || (!spec->x_m && !spec->y_m)) {
+        s.new_id = id;
+      }
+    }
+    Drive without = simulation.drive;
+    std::erase_if(without.ranges,
+                  [&](const RangeMeasurement& r) { return r.transponder == s.new_id; });
+    Site first_site = simulation.site;
+    std::erase_if(first_site.transponders,
+                  [&](const TransponderSpec& t) { return t.id == s.new_id; });
+    s.first = solve(without, first_site, SolveOptions{});
+
+    std::vector<double> times;
+    double last_time = 0.0;
+    double first_time = simulation.drive.ranges.front().time_s;
+    for (const RangeMeasurement& r : simulation.drive.ranges) {
+      if (r.transponder == s.new_id) {
+        times.push_back(r.time_s);
+      }
+      last_time = std::max(last_time, r.time_s);
+      first_time = std::min(first_time, r.time_s);
+    }
+    std::nth_element(times.begin(), times.begin() + times.size() / 2, times.end());
+    const double centre = times[times.size() / 2];
+    const double half = (last_time - first_time) / 20.0;
+    s.short_drive = simulation.drive;
+    s.short_drive.source = "short.csv";
+    std::erase_if(s.short_drive.ranges, [&](const RangeMeasurement& r) {
+      return r.time_s < centre - half || r.time_s > centre + half;
+    });
+    for (const RangeMeasurement& r : s.short_drive.ranges) {
+      s.short_ids.insert(r.transponder);
+    }
+    s.short_site = simulation.site;
+    s.short_site.source = "short.toml";
+    std::erase_if(s.short_site.transponders,
+                  [&](const TransponderSpec& t) { return s.short_ids.count(t.id) == 0; });
+    for (TransponderSpec& t : s.short_site.transponders) {
+      t.x_m.reset();
+      t.y_m.reset();
+    }
+    return s;
+  }();
+  return built;
+}
+
+TEST(ContinuousPrior, AnAsynchronousShortDriveLocatesTheNewTransponderWithThePriors) {
+  const ContinuousScenario& s = continuous_scenario();
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  ASSERT_FALSE(s.short_drive.has_cycle);
+  ASSERT_EQ(s.short_ids.count(s.new_id), 1U);
+  ASSERT_LT(s.short_ids.size(), s.truth.size()) << "the short drive must leave some out";
+  // Without priors the short site has no frame, and no odometry gives one.
+  EXPECT_THROW(solve(s.short_drive, s.short_site, SolveOptions{}), InputError);
+
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  const Survey survey = solve(s.short_drive, site, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  const TransponderResult* added = row_of(survey, s.new_id);
+  ASSERT_NE(added, nullptr);
+  const TruePosition& truth = s.truth.at(s.new_id);
+  const double error = std::hypot(added->x_m - truth.x_m, added->y_m - truth.y_m);
+  std::printf(
+      "asynchronous short drive: %zu ranges, %zu transponders; new transponder %d: error %.4f m, "
+      "radius95 %.4f m, status %s; variance factor %.2f; %.2f s\n",
+      s.short_drive.ranges.size(), s.short_ids.size(), s.new_id, error, added->error_radius95_m,
+      to_string(added->status), survey.summary.variance_factor, survey.summary.total_seconds);
+  EXPECT_EQ(added->status, TransponderStatus::kOk);
+  EXPECT_LE(error, site.tolerance_m);
+
+  const double inflation = std::sqrt(std::max(1.0, survey.summary.variance_factor));
+  int old = 0;
+  double worst_ratio = 0.0;
+  double worst_move = 0.0;
+  for (const TransponderPrior& prior : site.priors) {
+    const TransponderResult* row = row_of(survey, prior.id);
+    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
+        !(prior.sigma_y_m > 0.0) || s.short_ids.count(prior.id) == 0) {
+      continue;
+    }
+    ++old;
+    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
+    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
+    // The prior is in the covariance: a sigma, and none above the prior's
+    // own (up to the solve's inflation by its residuals).
+    EXPECT_GT(row->sigma_x_m, 0.0) << prior.id;
+    const double x_ratio = row->sigma_x_m / inflation / prior.sigma_x_m;
+    const double y_ratio = row->sigma_y_m / inflation / prior.sigma_y_m;
+    EXPECT_LE(x_ratio, 1.0001) << prior.id;
+    EXPECT_LE(y_ratio, 1.0001) << prior.id;
+    worst_ratio = std::max({worst_ratio, x_ratio, y_ratio});
+    worst_move = std::max({worst_move, std::abs(row->x_m - prior.x_m) / prior.sigma_x_m,
+                           std::abs(row->y_m - prior.y_m) / prior.sigma_y_m});
+  }
+  std::printf(
+      "%d old transponders with priors: largest sigma / inflation / prior sigma %.3f, largest "
+      "move %.2f prior sigmas\n",
+      old, worst_ratio, worst_move);
+  EXPECT_GE(old, 3);
+}
+
+TEST(ContinuousPrior, AnotherVehiclesRangeOffsetIsEstimatedWithThePriors) {
+  // The short drive by another vehicle: its cables add 0.2 m to every range.
+  const ContinuousScenario& s = continuous_scenario();
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  Drive drive = s.short_drive;
+  for (RangeMeasurement& r : drive.ranges) {
+    r.range_m += 0.2;
+  }
   Site site = s.short_site;
   site.priors = priors_of(s.first);
   site.range_offset = RangeOffsetModel::kGlobal;
+  const Survey survey = solve(drive, site, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  ASSERT_EQ(survey.range_calibration.size(), 1U);
+  const RangeCalibrationResult& offset = survey.range_calibration.front();
+  const TransponderResult* added = row_of(survey, s.new_id);
+  ASSERT_NE(added, nullptr);
+  const TruePosition& truth = s.truth.at(s.new_id);
+  const double error = std::hypot(added->x_m - truth.x_m, added->y_m - truth.y_m);
+  std::printf(
+      "range offset %.4f +- %.4f m (truth 0.2); new transponder %d: error %.4f m, "
+      "radius95 %.4f m, status %s\n",
+      offset.value, offset.sigma, s.new_id, error, added->error_radius95_m,
+      to_string(added->status));
+  EXPECT_GT(offset.sigma, 0.0);
+  EXPECT_LE(std::abs(offset.value - 0.2), 3.0 * offset.sigma);
+  EXPECT_EQ(added->status, TransponderStatus::kOk);
+  EXPECT_LE(error, site.tolerance_m);
+}
+
+TEST(ContinuousPrior, AShortDriveWithOdometryIsPutIntoThePriorsFrame) {
+  // The per-cycle short drive of the hall with the vehicle's odometry (here
+  // the simulated path's own steps): solved in continuous time, dead
+  // reckoning from its own origin, moved onto the priors' frame.
+  const Scenario& s = scenario();
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  double begin = s.short_drive.ranges.front().time_s;
+  double end = begin;
+  for (const RangeMeasurement& r : s.short_drive.ranges) {
+    begin = std::min(begin, r.time_s);
+    end = std::max(end, r.time_s);
+  }
+  Odometry odometry;
+  odometry.source = "odometry.csv";
+  double previous_direction = 0.0;
+  const std::vector<TruePosition>& path = s.simulation.truth_trajectory;
+  for (std::size_t i = 0; i < path.size(); ++i) {
+    if (path[i].time_s < begin - 1.0 || path[i].time_s > end + 1.0) {
+      continue;
+    }
+    OdometryStep step;
+    step.time_s = path[i].time_s;
+    if (!odometry.steps.empty()) {
+      const TruePosition& q = path[i - 1];
+      step.distance_m = std::hypot(path[i].x_m - q.x_m, path[i].y_m - q.y_m);
+      const double direction = step.distance_m > 1e-6
+                                   ? std::atan2(path[i].y_m - q.y_m, path[i].x_m - q.x_m)
+                                   : previous_direction;
+      step.heading_change_rad =
+          odometry.steps.size() > 1
+              ? std::remainder(direction - previous_direction, 2.0 * std::acos(-1.0))
+              : 0.0;
+      previous_direction = direction;
+    }
+    odometry.steps.push_back(step);
+  }
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  const Survey survey = solve(s.short_drive, site, &odometry, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  EXPECT_EQ(survey.summary.objective, "range, continuous time");
+  EXPECT_TRUE(survey.free_frame.empty()) << survey.free_frame;
+  const TransponderResult* added = row_of(survey, s.new_id);
+  ASSERT_NE(added, nullptr);
+  const TruePosition& truth = s.truth.at(s.new_id);
+  const double error = std::hypot(added->x_m - truth.x_m, added->y_m - truth.y_m);
+  std::printf(
+      "with odometry (%zu steps): new transponder %d: error %.4f m, radius95 %.4f m, "
+      "status %s; %.2f s\n",
+      odometry.steps.size(), s.new_id, error, added->error_radius95_m, to_string(added->status),
+      survey.summary.total_seconds);
+  EXPECT_EQ(added->status, TransponderStatus::kOk);
+  EXPECT_LE(error, site.tolerance_m);
+  int old = 0;
+  for (const TransponderPrior& prior : site.priors) {
+    const TransponderResult* row = row_of(survey, prior.id);
+    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
+        !(prior.sigma_y_m > 0.0) || s.short_ids.count(prior.id) == 0) {
+      continue;
+    }
+    ++old;
+    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
+    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
+  }
+  EXPECT_GE(old, 3);
+}
+
+TEST(ContinuousPrior, APriorFarOffTheRangesIsNamed) {
+  const ContinuousScenario& s = continuous_scenario();
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  TransponderPrior* moved = nullptr;
+  for (TransponderPrior& prior : site.priors) {
+    if (s.short_ids.count(prior.id) != 0 && prior.sigma_x_m > 0.0 && prior.sigma_y_m > 0.0) {
+      moved = &prior;
+    }
+  }
+  ASSERT_NE(moved, nullptr);
+  moved->x_m += 1.0;
   try {
-    solve(s.short_drive, site, SolveOptions{});
-    FAIL() << "priors taken with a range offset to estimate";
+    const Survey survey = solve(s.short_drive, site, SolveOptions{});
+    FAIL() << "a prior 1 m off the ranges was absorbed: " << survey.summary.one_line();
   } catch (const InputError& e) {
-    EXPECT_EQ(e.file(), "short.toml");
-    EXPECT_EQ(e.field(), "calibration");
+    std::printf("%s\n", e.what());
+    EXPECT_EQ(e.file(), "first.csv");
+    EXPECT_EQ(e.line(), moved->source_line);
+    EXPECT_EQ(e.field(), "x_m");
+    EXPECT_NE(std::string(e.what()).find("prior"), std::string::npos) << e.what();
   }
 }
 
-TEST(PriorSolve, TheContinuousTimeSolveRefusesPriors) {
+// A site with a range offset (cable delays) or scale to estimate, surveyed
+// once without two transponders, then extended by a short drive with the
+// first table as priors: the joint calibration estimate takes the priors with
+// their sigmas (range_calibration.cc).
+struct CalibratedScenario {
+  std::map<int, TruePosition> truth;
+  std::vector<int> new_ids;
+  Survey first;
+  Drive short_drive;
+  Site short_site;
+  std::set<int> short_ids;
+};
+
+CalibratedScenario calibrated_scenario(double offset_m, double scale) {
+  CalibratedScenario s;
   SimulationOptions options;
   options.kind = SiteKind::kHall;
   options.seed = 3;
-  options.asynchronous = true;
+  options.range_offset_m = offset_m;
+  options.range_scale = scale;
   const Simulation simulation = simulate(options);
+  for (const TruePosition& p : simulation.truth) {
+    s.truth[static_cast<int>(p.key)] = p;
+  }
+  // The new transponders: the two highest ids without known coordinates.
+  for (auto it = s.truth.rbegin(); it != s.truth.rend() && s.new_ids.size() < 2; ++it) {
+    const TransponderSpec* spec = simulation.site.find(it->first);
+    if (spec == nullptr || (!spec->x_m && !spec->y_m)) {
+      s.new_ids.push_back(it->first);
+    }
+  }
+  const auto is_new = [&](int id) {
+    return std::find(s.new_ids.begin(), s.new_ids.end(), id) != s.new_ids.end();
+  };
   Site site = simulation.site;
-  site.priors.push_back(TransponderPrior{simulation.site.transponders.front().id, 0.0, 0.0, 0.01,
-                                         0.01, "first.csv", 2});
+  site.range_offset = offset_m != 0.0 ? RangeOffsetModel::kGlobal : RangeOffsetModel::kNone;
+  site.range_scale = scale != 1.0;
+  Drive without = simulation.drive;
+  std::erase_if(without.ranges, [&](const RangeMeasurement& r) { return is_new(r.transponder); });
+  Site first_site = site;
+  std::erase_if(first_site.transponders, [&](const TransponderSpec& t) { return is_new(t.id); });
+  s.first = solve(without, first_site, SolveOptions{});
+
+  // A tenth of the drive, centred where the new transponders answer most.
+  std::vector<std::int64_t> cycles;
+  std::int64_t last_cycle = 0;
+  for (const RangeMeasurement& r : simulation.drive.ranges) {
+    if (is_new(r.transponder)) {
+      cycles.push_back(r.cycle);
+    }
+    last_cycle = std::max(last_cycle, r.cycle);
+  }
+  std::nth_element(cycles.begin(), cycles.begin() + cycles.size() / 2, cycles.end());
+  const std::int64_t centre = cycles[cycles.size() / 2];
+  const std::int64_t half = last_cycle / 20;
+  s.short_drive = simulation.drive;
+  s.short_drive.source = "short.csv";
+  std::erase_if(s.short_drive.ranges, [&](const RangeMeasurement& r) {
+    return r.cycle < centre - half || r.cycle > centre + half;
+  });
+  for (const RangeMeasurement& r : s.short_drive.ranges) {
+    s.short_ids.insert(r.transponder);
+  }
+  s.short_site = site;
+  s.short_site.source = "short.toml";
+  std::erase_if(s.short_site.transponders,
+                [&](const TransponderSpec& t) { return s.short_ids.count(t.id) == 0; });
+  for (TransponderSpec& t : s.short_site.transponders) {
+    t.x_m.reset();
+    t.y_m.reset();
+  }
+  return s;
+}
+
+const CalibratedScenario& offset_scenario() {
+  static const CalibratedScenario built = calibrated_scenario(0.2, 1.0);
+  return built;
+}
+
+const CalibratedScenario& scale_scenario() {
+  static const CalibratedScenario built = calibrated_scenario(0.0, 1.002);
+  return built;
+}
+
+const RangeCalibrationResult* calibration_of(const Survey& survey, const std::string& name) {
+  for (const RangeCalibrationResult& r : survey.range_calibration) {
+    if (r.name == name) {
+      return &r;
+    }
+  }
+  return nullptr;
+}
+
+void expect_extended_with_calibration(const CalibratedScenario& s, const std::string& name,
+                                      double truth) {
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  for (int id : s.new_ids) {
+    ASSERT_EQ(s.short_ids.count(id), 1U) << "the short drive must range new transponder " << id;
+  }
+  ASSERT_LT(s.short_ids.size(), s.truth.size()) << "the short drive must leave some out";
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  const Survey survey = solve(s.short_drive, site, SolveOptions{});
+  ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
+  ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence);
+
+  const RangeCalibrationResult* estimated = calibration_of(survey, name);
+  ASSERT_NE(estimated, nullptr) << survey.summary.calibration;
+  std::printf("%s: %.6f +- %.6f (truth %.6f); first survey: %s\n", name.c_str(), estimated->value,
+              estimated->sigma, truth, s.first.summary.calibration.c_str());
+  EXPECT_GT(estimated->sigma, 0.0);
+  EXPECT_LE(std::abs(estimated->value - truth), 3.0 * estimated->sigma);
+
+  for (int id : s.new_ids) {
+    const TransponderResult* added = row_of(survey, id);
+    ASSERT_NE(added, nullptr) << id;
+    const TruePosition& p = s.truth.at(id);
+    const double error = std::hypot(added->x_m - p.x_m, added->y_m - p.y_m);
+    std::printf("new transponder %d: error %.4f m, radius95 %.4f m, status %s\n", id, error,
+                added->error_radius95_m, to_string(added->status));
+    EXPECT_EQ(added->status, TransponderStatus::kOk) << id;
+    EXPECT_LE(error, site.tolerance_m) << id;
+  }
+
+  // The priors are in the joint covariance: an old transponder is reported no
+  // less certain than its table said (without the new drive), and consistent
+  // with it.
+  int old = 0;
+  double worst_ratio = 0.0;
+  const double inflation = std::sqrt(std::max(1.0, survey.summary.variance_factor));
+  for (const TransponderPrior& prior : site.priors) {
+    const TransponderResult* row = row_of(survey, prior.id);
+    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
+        !(prior.sigma_y_m > 0.0) || s.short_ids.count(prior.id) == 0) {
+      continue;
+    }
+    ++old;
+    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
+    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
+    EXPECT_GT(row->sigma_x_m, 0.0) << prior.id;
+    // Up to the solve's own inflation of every sigma by its residuals.
+    const double x_ratio = row->sigma_x_m / inflation / prior.sigma_x_m;
+    const double y_ratio = row->sigma_y_m / inflation / prior.sigma_y_m;
+    EXPECT_LE(x_ratio, 1.0001) << prior.id;
+    EXPECT_LE(y_ratio, 1.0001) << prior.id;
+    worst_ratio = std::max({worst_ratio, x_ratio, y_ratio});
+  }
+  std::printf(
+      "%d old transponders with priors; largest sigma / inflation / prior sigma %.3f; variance "
+      "factor %.2f; %.2f s\n",
+      old, worst_ratio, survey.summary.variance_factor, survey.summary.total_seconds);
+  EXPECT_GE(old, 3);
+}
+
+TEST(PriorCalibration, ARangeOffsetIsEstimatedWithThePriorsOfAnEarlierSurvey) {
+  expect_extended_with_calibration(offset_scenario(), "range offset", 0.2);
+}
+
+TEST(PriorCalibration, ARangeScaleIsEstimatedWithThePriorsOfAnEarlierSurvey) {
+  expect_extended_with_calibration(scale_scenario(), "range scale", 1.002);
+}
+
+TEST(PriorCalibration, APriorFarOffTheRangesIsNamedWithARangeOffsetToEstimate) {
+  const CalibratedScenario& s = offset_scenario();
+  ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
+  Site site = s.short_site;
+  site.priors = priors_of(s.first);
+  TransponderPrior* moved = nullptr;
+  for (TransponderPrior& prior : site.priors) {
+    if (s.short_ids.count(prior.id) != 0 && prior.sigma_x_m > 0.0 && prior.sigma_y_m > 0.0) {
+      moved = &prior;
+    }
+  }
+  ASSERT_NE(moved, nullptr);
+  moved->x_m += 1.0;
   try {
-    solve(simulation.drive, site, SolveOptions{});
-    FAIL() << "priors taken by the continuous-time solve";
+    const Survey survey = solve(s.short_drive, site, SolveOptions{});
+    FAIL() << "a prior 1 m off the ranges was absorbed: " << survey.summary.one_line();
   } catch (const InputError& e) {
+    std::printf("%s\n", e.what());
     EXPECT_EQ(e.file(), "first.csv");
-    EXPECT_NE(std::string(e.what()).find("continuous time"), std::string::npos) << e.what();
+    EXPECT_EQ(e.line(), moved->source_line);
+    EXPECT_EQ(e.field(), "x_m");
+    EXPECT_NE(std::string(e.what()).find("prior"), std::string::npos) << e.what();
   }
 }
 
