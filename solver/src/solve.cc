@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <numeric>
 
 #include "ambiguity.h"
@@ -280,6 +281,9 @@ struct Attempt {
   bool start_exhausted = false;  // no further seed block: stop retrying
   internal::ConsistencyReport consistency;
   bool consistency_tested = false;  // on this state and these ranges
+  // Share of the cycles the refined reconstruction leaves unexplained;
+  // infinite where no refinement converged to be counted.
+  double unexplained_share = std::numeric_limits<double>::infinity();
 };
 
 Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions& options,
@@ -441,6 +445,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     const internal::UnexplainedCycles cycles =
         internal::count_unexplained_cycles(problem, state, sigma);
     summary.unexplained_cycle_share = cycles.share();
+    result.unexplained_share = cycles.share();
     if (cycles.refused()) {
       char detail[200];
       std::snprintf(detail, sizeof detail,
@@ -523,7 +528,15 @@ Attempt run_attempts(const Problem& problem, const Site& site, const SolveOption
         std::any_of(result.state.position_active.begin(), result.state.position_active.end(),
                     [](char a) { return a != 0; });
     const int rank = converged ? (result.consistency.consistent() ? 3 : 2) : (refined ? 1 : 0);
-    if (rank > chosen_rank) {
+    // Between two refused after their refinement, the one that leaves fewer
+    // cycles unexplained: the next calibration pass refines it (loop seed 5
+    // with every effect, the pass with the scale: attempt 3 refined the
+    // previous pass to 3 cm of the truth, 2 % unexplained; attempt 2 had
+    // grown a cluster 17-334 m off, 11 % unexplained, and was kept for being
+    // first, and the last pass refined that).
+    const bool explains_more =
+        rank == 1 && chosen_rank == 1 && result.unexplained_share < chosen.unexplained_share;
+    if (rank > chosen_rank || explains_more) {
       result.summary.attempts = attempt + 1;
       chosen = std::move(result);
       chosen_rank = rank;
@@ -893,10 +906,21 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
       // once the scale has been estimated, not on a pass on the offset
       // alone, whose attempts it would all refuse (hall 5: six pipeline runs
       // instead of two).
+      // The previous pass's reconstruction is refined once more after the
+      // blind starts where it converged, and also where its refinement was
+      // refused only for the cycles it leaves unexplained: on ranges still
+      // carrying the offset that can be the offset's doing (loop seed 5 with
+      // every effect: the first pass's one start that fit the known
+      // coordinates refined to 5 % unexplained, two transponders 19-24 m off;
+      // all three blind starts of the offset pass misfit the known
+      // coordinates, 1.6-4.1 m, or lost a known transponder; refined from the
+      // first pass on the corrected ranges every transponder came within
+      // 0.8 m). Every test after the start applies to it as to the others.
       const bool converged = chosen.summary.termination == TerminationType::kConvergence;
+      const bool refined = std::isfinite(chosen.unexplained_share);
       Attempt again = run_attempts(problem, site, options, progress,
                                    "second pass: ", test_residual_structure && all_estimated,
-                                   &start_seconds, converged ? &chosen.state : nullptr);
+                                   &start_seconds, converged || refined ? &chosen.state : nullptr);
       if (!has_state(problem, again)) {
         chosen = std::move(again);
         break;
