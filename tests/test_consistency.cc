@@ -177,7 +177,15 @@ TEST(ConsistencyEndToEnd, RealWorldSeedSiteSeedFiveIsRightOrRefused) {
   options.kind = SiteKind::kSeed;
   options.seed = 5;
   ASSERT_TRUE(apply_effects("real", &options));
-  expect_right_or_not_ok(simulate(options), "seed 5, real-world effects");
+  const Survey survey = expect_right_or_not_ok(simulate(options), "seed 5, real-world effects");
+  // Refused for its unexplained cycles, the survey names the transponder the
+  // geometry bends around: 18 (y known), whose whole closest pass is two
+  // reflection bursts, 80 of its 191 ranges 0.6-0.94 m long.
+  if (survey.summary.termination != TerminationType::kConvergence) {
+    EXPECT_NE(survey.summary.message.find("transponder 18 fits the reconstruction"),
+              std::string::npos)
+        << survey.summary.one_line();
+  }
 }
 
 class StraightHonesty : public ::testing::TestWithParam<int> {};

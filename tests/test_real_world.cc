@@ -105,8 +105,8 @@ INSTANTIATE_TEST_SUITE_P(Seed, RealWorldTest,
                          case_name);
 // hall 2, 3: 1.32x and 1.86x the bound (hall 3 max 4.0 cm), where the
 // clean-range oracle itself is 1.28x and 1.71x (CleanRangeOracleTest holds
-// the solve to it); seed 2: the first pass finds no start; seed 5: refused as
-// inconsistent (a wrong scale).
+// the solve to it); seed 2: refused, 3 % of its cycles unexplained; seed 5:
+// refused, a wrong scale from a reflected known transponder (named).
 INSTANTIATE_TEST_SUITE_P(DISABLED_HallSeedShort, RealWorldTest,
                          ::testing::Values(Case{SiteKind::kHall, 2}, Case{SiteKind::kHall, 3},
                                            Case{SiteKind::kSeed, 2}, Case{SiteKind::kSeed, 5}),
@@ -117,8 +117,8 @@ INSTANTIATE_TEST_SUITE_P(Loop, RealWorldTest,
                          case_name);
 // loop 1: 1.04x the bound, max 3.05 cm (the oracle's max 3.54 cm); loop 2:
 // 1.38x, max 4.26 cm (the oracle 1.21x, 3.57 cm); loop 3: 2.06x, the oracle
-// 1.95x; loop 5: refused, the start values misfit the known coordinates
-// (docs/solver.md).
+// 1.95x; loop 5: 1.03x, max 3.25 cm (the oracle 0.99x, 3.09 cm;
+// docs/solver.md).
 INSTANTIATE_TEST_SUITE_P(DISABLED_Loop, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kLoop),
                                             ::testing::Values(1, 2, 3, 5)),
@@ -131,6 +131,10 @@ INSTANTIATE_TEST_SUITE_P(DISABLED_Loop, RealWorldTest,
 // converges with every transponder ok and within the site's tolerance, where
 // every attempt used to misfit the known coordinates by 3 m. Loop seed 1 goes
 // through the calibration passes on a refined attempt the offset pass refused.
+// Loop seed 5: every blind start of the offset pass misfit the known
+// coordinates; the first pass's reconstruction, refused for 5 % unexplained
+// cycles, refined on the offset-corrected ranges, carries the passes (max
+// 3.25 cm, where the clean-range oracle's is 3.09 cm).
 class RealWorldLoopStartTest : public ::testing::TestWithParam<int> {};
 
 TEST_P(RealWorldLoopStartTest, ConvergesWithEveryTransponderOkWithinTheTolerance) {
@@ -152,7 +156,7 @@ TEST_P(RealWorldLoopStartTest, ConvergesWithEveryTransponderOkWithinTheTolerance
               errors.max_m);
 }
 
-INSTANTIATE_TEST_SUITE_P(Loop, RealWorldLoopStartTest, ::testing::Values(1, 2));
+INSTANTIATE_TEST_SUITE_P(Loop, RealWorldLoopStartTest, ::testing::Values(1, 2, 5));
 
 // What the multipath filtering must earn, measured where the bound cannot
 // be: on hall seeds 2 and 3 even the joint least-squares estimate on exactly

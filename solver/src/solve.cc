@@ -942,6 +942,9 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
     }
   }
 
+  const bool refused_for_unexplained_cycles =
+      chosen.summary.termination != TerminationType::kConvergence &&
+      std::isfinite(chosen.unexplained_share);
   if (chosen.summary.termination == TerminationType::kConvergence) {
     settle_sides_of_partly_known(problem, site, options, &chosen);
   }
@@ -954,6 +957,22 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
     if (!chosen.consistency.consistent()) {
       chosen.summary.termination = TerminationType::kNoConvergence;
       chosen.summary.message = chosen.consistency.reason;
+    }
+  }
+  // A survey refused for the cycles it leaves unexplained says which
+  // transponder it bends around where the residuals' structure tells (on
+  // ranges the structure test trusts): the refusal then points at what to
+  // check on site. Seed site seed 5 with every effect: transponder 18 (y
+  // known) has two adjacent reflection bursts over its whole closest pass, 80
+  // of its 191 ranges 0.6-0.94 m long; the known y against those ranges
+  // bends the geometry and the scale lands at 0.995 (true 1.002); named at
+  // 7.1 standard errors. A note on a refusal, never a reason to accept.
+  if (test_residual_structure && (calibrate || !second_pass) && refused_for_unexplained_cycles &&
+      has_state(problem, chosen)) {
+    const internal::ConsistencyReport bent =
+        residual_consistency(problem, site, chosen.state, chosen.allowed);
+    if (!bent.consistent()) {
+      chosen.summary.message += "; " + bent.reason;
     }
   }
 
