@@ -104,10 +104,7 @@ TEST_P(CurvedDrive, EveryTransponderStaysOk) {
   const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
   ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
   EXPECT_EQ(survey.summary.transponders_ambiguous, 0);
-  for (const TransponderResult& row : survey.transponders) {
-    EXPECT_TRUE(row.status == TransponderStatus::kOk || row.status == TransponderStatus::kKnown)
-        << "transponder " << row.id << " is " << to_string(row.status);
-  }
+  EXPECT_EQ(testing::rows_neither_ok_nor_known(survey), "");
 }
 
 INSTANTIATE_TEST_SUITE_P(Sites, CurvedDrive,

@@ -48,10 +48,7 @@ TEST_P(RealWorldTest, WithinTheBoundAndThreeCentimetresAndTheCalibrationRecovere
 
   const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
   ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence) << survey.summary.one_line();
-  for (const TransponderResult& row : survey.transponders) {
-    EXPECT_TRUE(row.status == TransponderStatus::kOk || row.status == TransponderStatus::kKnown)
-        << "transponder " << row.id << " is " << to_string(row.status);
-  }
+  EXPECT_EQ(testing::rows_neither_ok_nor_known(survey), "");
   const testing::SurveyErrors errors = testing::survey_errors(survey, simulation);
   const testing::CramerRaoBound bound = testing::cramer_rao_bound_calibrated(options);
   ASSERT_TRUE(std::isfinite(bound.rms_m));
@@ -145,10 +142,7 @@ TEST_P(RealWorldLoopStartTest, ConvergesWithEveryTransponderOkWithinTheTolerance
   const Simulation simulation = simulate(options);
   const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
   ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence) << survey.summary.one_line();
-  for (const TransponderResult& row : survey.transponders) {
-    EXPECT_TRUE(row.status == TransponderStatus::kOk || row.status == TransponderStatus::kKnown)
-        << "transponder " << row.id << " is " << to_string(row.status);
-  }
+  EXPECT_EQ(testing::rows_neither_ok_nor_known(survey), "");
   const testing::SurveyErrors errors = testing::survey_errors(survey, simulation);
   EXPECT_EQ(errors.missing, 0);
   EXPECT_LE(errors.max_m, simulation.site.tolerance_m);

@@ -165,6 +165,16 @@ SurveyErrors clean_range_oracle(const SimulationOptions& options) {
   return errors;
 }
 
+std::string rows_neither_ok_nor_known(const Survey& survey) {
+  std::string rows;
+  for (const TransponderResult& row : survey.transponders) {
+    if (row.status != TransponderStatus::kOk && row.status != TransponderStatus::kKnown) {
+      rows += (rows.empty() ? "" : ", ") + std::to_string(row.id) + " " + to_string(row.status);
+    }
+  }
+  return rows;
+}
+
 SurveyErrors survey_errors(const Survey& survey, const Simulation& simulation) {
   std::map<long long, const TruePosition*> truth;
   for (const TruePosition& t : simulation.truth) {

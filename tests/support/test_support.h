@@ -2,6 +2,7 @@
 // Test helpers that need the truth: the Cramer-Rao bound of a simulated drive
 // and the errors of a survey against the simulated truth.
 
+#include <string>
 #include <vector>
 
 #include "lprcal/simulate.h"
@@ -41,6 +42,11 @@ struct SurveyErrors {
   int missing = 0;  // transponders without a position in the table
 };
 SurveyErrors survey_errors(const Survey& survey, const Simulation& simulation);
+
+// The transponders of `survey` that are neither ok nor known, as
+// "id status" pairs for the failure message of a test that expects none;
+// empty when every row is ok or known.
+std::string rows_neither_ok_nor_known(const Survey& survey);
 
 // The best any estimator can do on this drive's noise draw: the joint
 // least-squares estimate (transponders, positions, the site's offset and
