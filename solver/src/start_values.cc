@@ -439,10 +439,8 @@ ActiveSet gauge_active_set(const Problem& problem, const State& state,
   return active;
 }
 
-LmResult refine(const Problem& problem, const State& shape, const std::vector<char>& allowed,
-                const std::array<int, 2>& gauge, double loss_scale, int max_iterations, int threads,
-                State* state, double function_tolerance = 1e-8) {
-  const ActiveSet active = gauge_active_set(problem, shape, allowed, gauge);
+LmResult refine_active(const Problem& problem, const ActiveSet& active, double loss_scale,
+                       int max_iterations, int threads, State* state, double function_tolerance) {
   // The dense reduced system is sized by all the site's transponders, located or not: while
   // the port's growth had fewer than 300 located, every iteration factorised 1208 x 1208
   // (44 % of the instructions of the port route's solve in 20 000 cycles). Dense only where
@@ -458,6 +456,14 @@ LmResult refine(const Problem& problem, const State& shape, const std::vector<ch
   options.function_tolerance = function_tolerance;
   options.parameter_tolerance = 1e-8;
   return levenberg_marquardt(problem, active, objective, solver, options, state);
+}
+
+LmResult refine(const Problem& problem, const State& shape, const std::vector<char>& allowed,
+                const std::array<int, 2>& gauge, double loss_scale, int max_iterations, int threads,
+                State* state, double function_tolerance = 1e-8) {
+  const ActiveSet active = gauge_active_set(problem, shape, allowed, gauge);
+  return refine_active(problem, active, loss_scale, max_iterations, threads, state,
+                       function_tolerance);
 }
 
 BlockSolution solve_block_locally(const Problem& problem, const Visibility& visibility,
@@ -831,13 +837,86 @@ class Grower {
   // The refinements between growth rounds only steady what the next round
   // builds on; the last digits of the cost are the final refinement's job.
   // Their iterations over the whole drive were a fifth of the start's work.
+  //
+  // Only the part of the drive the round changed is refined: the transponders
+  // located or moved since the last refinement and those seen from the cycles
+  // located since, with every located cycle that sees one of them; the rest is
+  // held (its ranges are left out, since they involve nothing free). On a site
+  // whose every round touches most of the drive (the loop: 30 transponders seen
+  // from everywhere) that window is most of it and the whole drive is refined
+  // as before; on the port the rounds add a few transponders at the front, and
+  // refining the whole located drive each time made the growth grow with the
+  // transponders times the drive. The polish and the final joint refinement
+  // still refine the whole drive.
   void growth_refine() {
     constexpr int kGrowthIterations = 12;
     constexpr double kGrowthFunctionTolerance = 1e-6;
     transponders_moved();
-    refine(problem_, state_, allowed_, gauge_, loss_.scale, kGrowthIterations, threads_, &state_,
-           kGrowthFunctionTolerance);
+    const int p = problem_.num_transponders();
+    const int n = problem_.num_cycles();
+    std::vector<char> transponder_free(p, 0);
+    for (int t = 0; t < p; ++t) {
+      transponder_free[t] =
+          state_.transponder_active[t] != 0 &&
+          (transponder_active_at_refine_[t] == 0 ||
+           (state_.transponder[t] - transponder_at_refine_[t]).norm() > kWindowMoveM);
+    }
+    for (int k = 0; k < n; ++k) {
+      if (state_.position_active[k] == 0 || position_active_at_refine_[k] != 0) {
+        continue;
+      }
+      for (int o : visibility_.by_cycle[k]) {
+        const int t = problem_.obs[o].transponder;
+        transponder_free[t] = transponder_free[t] || state_.transponder_active[t] != 0;
+      }
+    }
+    std::vector<char> in_window(n, 0);
+    int window_cycles = 0;
+    for (int k = 0; k < n; ++k) {
+      if (state_.position_active[k] == 0) {
+        continue;
+      }
+      for (int o : visibility_.by_cycle[k]) {
+        if (transponder_free[problem_.obs[o].transponder] != 0) {
+          in_window[k] = 1;
+          ++window_cycles;
+          break;
+        }
+      }
+    }
+    if (2 * window_cycles > located_positions()) {
+      refine(problem_, state_, allowed_, gauge_, loss_.scale, kGrowthIterations, threads_, &state_,
+             kGrowthFunctionTolerance);
+    } else {
+      ActiveSet active = gauge_active_set(problem_, state_, allowed_, gauge_);
+      for (int t = 0; t < p; ++t) {
+        if (transponder_free[t] == 0) {
+          active.transponder_free[2 * t] = 0;
+          active.transponder_free[2 * t + 1] = 0;
+        }
+      }
+      for (int k = 0; k < n; ++k) {
+        if (in_window[k] != 0) {
+          continue;
+        }
+        active.position_active[k] = 0;
+        for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+          active.obs_used[o] = 0;
+        }
+      }
+      refine_active(problem_, active, loss_.scale, kGrowthIterations, threads_, &state_,
+                    kGrowthFunctionTolerance);
+    }
+    remember_refined();
   }
+
+  // What the last growth refinement saw, for the next one's window.
+  void remember_refined() {
+    transponder_at_refine_ = state_.transponder;
+    transponder_active_at_refine_ = state_.transponder_active;
+    position_active_at_refine_ = state_.position_active;
+  }
+  static constexpr double kWindowMoveM = 0.01;
 
   // Located transponders seen in cycle k. One whose side is still undecided
   // (seen only from a straight stretch) is used only where the side does not
@@ -1153,6 +1232,7 @@ class Grower {
     const int p = problem_.num_transponders();
     int positions_at_refine = located_positions();
     int transponders_at_refine = located_transponders();
+    remember_refined();
     for (int round = 0; round < 10000; ++round) {
       bool changed = false;
       update_typical_step();
@@ -1335,6 +1415,9 @@ class Grower {
   std::vector<double> votes_mirrored_;  // evidence from positions off that line
   std::vector<double> votes_as_located_;
   std::vector<int> anchors_at_check_;
+  std::vector<Vec2> transponder_at_refine_;  // the state at the last growth refinement
+  std::vector<char> transponder_active_at_refine_;
+  std::vector<char> position_active_at_refine_;
   std::int64_t transponder_epoch_ = 0;
   std::vector<std::int64_t> closed_form_refused_;  // closed_form_key of the last refusal, or -1
 };
