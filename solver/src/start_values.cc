@@ -692,6 +692,8 @@ class Grower {
     votes_as_located_.assign(problem_.num_transponders(), 0.0);
     anchors_at_check_.assign(problem_.num_transponders(), 0);
     grow();
+    result.windowed_growth_refinements = windowed_growth_refinements_;
+    result.whole_growth_refinements = whole_growth_refinements_;
     const std::vector<char> undecided_after_growth = side_uncertain_;
     polish(12);
     // Final joint refinement in our own frame, with mirror tests until stable.
@@ -885,6 +887,7 @@ class Grower {
       }
     }
     if (2 * window_cycles > located_positions()) {
+      ++whole_growth_refinements_;
       refine(problem_, state_, allowed_, gauge_, loss_.scale, kGrowthIterations, threads_, &state_,
              kGrowthFunctionTolerance);
     } else {
@@ -904,6 +907,7 @@ class Grower {
           active.obs_used[o] = 0;
         }
       }
+      ++windowed_growth_refinements_;
       refine_active(problem_, active, loss_.scale, kGrowthIterations, threads_, &state_,
                     kGrowthFunctionTolerance);
     }
@@ -1418,6 +1422,8 @@ class Grower {
   std::vector<Vec2> transponder_at_refine_;  // the state at the last growth refinement
   std::vector<char> transponder_active_at_refine_;
   std::vector<char> position_active_at_refine_;
+  int windowed_growth_refinements_ = 0;
+  int whole_growth_refinements_ = 0;
   std::int64_t transponder_epoch_ = 0;
   std::vector<std::int64_t> closed_form_refused_;  // closed_form_key of the last refusal, or -1
 };

@@ -62,6 +62,10 @@ struct StartResult {
   int good_blocks = 0;           // blocks solved and accepted
   int joined_transponders = 0;   // placed by joining blocks, before the growth
   bool no_further_seed = false;  // the attempt asked for has no seed block left
+  // Refinements between growth rounds: over a window of the drive (what the
+  // round changed), or over the whole located drive.
+  int windowed_growth_refinements = 0;
+  int whole_growth_refinements = 0;
   // Transponders with a known coordinate whose side the growth left
   // undecided, with the other side's fit (in the start's own frame): the
   // known coordinates choose between the two.
