@@ -178,9 +178,11 @@ TEST(ConsistencyEndToEnd, RealWorldSeedSiteSeedFiveIsRightOrRefused) {
   options.seed = 5;
   ASSERT_TRUE(apply_effects("real", &options));
   const Survey survey = expect_right_or_not_ok(simulate(options), "seed 5, real-world effects");
-  // Refused for its unexplained cycles, the survey names the transponder the
-  // geometry bends around: 18 (y known), whose whole closest pass is two
-  // reflection bursts, 80 of its 191 ranges 0.6-0.94 m long.
+  // Refused, the survey names the transponder the geometry bends around: 18
+  // (y known), whose whole closest pass is two reflection bursts, 80 of its
+  // 191 ranges 0.6-0.94 m long. Refused by the residuals' structure (20.2
+  // standard errors) since the polled ranges move along a reconstruction
+  // refused for its unexplained cycles too; named on that refusal before.
   if (survey.summary.termination != TerminationType::kConvergence) {
     EXPECT_NE(survey.summary.message.find("transponder 18 fits the reconstruction"),
               std::string::npos)

@@ -96,17 +96,20 @@ INSTANTIATE_TEST_SUITE_P(Hall, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kHall),
                                             ::testing::Values(1, 4, 5)),
                          case_name);
+// Seed 2 since a warm start places the cycles its reconstruction left out and
+// polled ranges move along a reconstruction refused for its unexplained
+// cycles (solve.cc; before, refused at 3 %).
 INSTANTIATE_TEST_SUITE_P(Seed, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kSeed),
-                                            ::testing::Values(1, 3, 4)),
+                                            ::testing::Values(1, 2, 3, 4)),
                          case_name);
 // hall 2, 3: 1.32x and 1.86x the bound (hall 3 max 4.0 cm), where the
 // clean-range oracle itself is 1.28x and 1.71x (CleanRangeOracleTest holds
-// the solve to it); seed 2: refused, 3 % of its cycles unexplained; seed 5:
-// refused, a wrong scale from a reflected known transponder (named).
+// the solve to it); seed 5: refused, a wrong scale from a reflected known
+// transponder (named).
 INSTANTIATE_TEST_SUITE_P(DISABLED_HallSeedShort, RealWorldTest,
                          ::testing::Values(Case{SiteKind::kHall, 2}, Case{SiteKind::kHall, 3},
-                                           Case{SiteKind::kSeed, 2}, Case{SiteKind::kSeed, 5}),
+                                           Case{SiteKind::kSeed, 5}),
                          case_name);
 INSTANTIATE_TEST_SUITE_P(Loop, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kLoop),

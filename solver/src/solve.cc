@@ -273,6 +273,62 @@ bool has_priors(const Problem& problem) {
 // final refinement runs to the caller's tolerance from their result.
 constexpr double kScreenFunctionTolerance = 1e-6;
 
+// A warm start inherits the cycles its reconstruction never placed: the
+// blind start leaves a cycle out where too few of its ranges fit, and no later
+// pass that refines the reconstruction places it again (seed site seed 2 with
+// every effect: 18 cycles, most at the end of the drive where bursts of
+// multipath on five transponders overlap, left out by the offset pass's blind
+// start; the count of unexplained cycles then relocated them from their ranges
+// alone into the reflections' consensus, 2 % unexplained, refused). Each is
+// placed by the transponders it ranges, from where its neighbours' line puts
+// it or by multilateration alone, whichever more of its ranges agree with;
+// the screening and every test after it then judge it as any other cycle.
+int locate_missing_positions(const Problem& problem, const std::vector<char>& allowed, double sigma,
+                             State* state) {
+  const double inlier_limit = std::max(4.0 * sigma, 0.1);
+  const internal::RobustLoss loss{Loss::kCauchy, std::max(3.0 * sigma, 0.05)};
+  int located_count = 0;
+  std::vector<int> observations;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (state->position_active[k] != 0) {
+      continue;
+    }
+    observations.clear();
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      if (allowed[o] != 0) {
+        observations.push_back(o);
+      }
+    }
+    const std::vector<internal::Anchor> anchors =
+        internal::anchors_from_transponders(problem, *state, observations);
+    if (anchors.size() < 3) {
+      continue;
+    }
+    const internal::LocatedPoint located = internal::locate_point(anchors, loss);
+    bool found = located.ok;
+    Vec2 point = located.best.point;
+    int score = found ? internal::consensus_score(anchors, point, inlier_limit) : 0;
+    const internal::NeighbourLine line = internal::fit_neighbour_line(problem, *state, k, false);
+    if (line.fitted) {
+      const internal::PointFit predicted = internal::fit_point(anchors, line.at_cycle, loss);
+      const int predicted_score = internal::consensus_score(anchors, predicted.point, inlier_limit);
+      if (predicted.point.allFinite() && (!found || predicted_score > score)) {
+        found = true;
+        point = predicted.point;
+        score = predicted_score;
+      }
+    }
+    // Three ranges that agree, as a cycle the count of unexplained cycles explains.
+    if (!found || score < 3) {
+      continue;
+    }
+    state->position[k] = point;
+    state->position_active[k] = 1;
+    ++located_count;
+  }
+  return located_count;
+}
+
 // One pass of the pipeline from the start values of `attempt` on.
 struct Attempt {
   State state;
@@ -312,6 +368,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     // A converged reconstruction of an earlier pass, already in the frame of
     // the known coordinates.
     state = *warm_start;
+    locate_missing_positions(problem, allowed, sigma, &state);
     start.ok = true;
     start.alignment.rms_m = 0.0;
     start.alignment.other_mirror_rms_m = 1e300;
@@ -839,10 +896,16 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
     // more than before, for the pass on the offset alone.
     bool scale_joined = !site.range_scale || site.range_offset == RangeOffsetModel::kNone;
     for (int pass = 0; pass < kMaxPasses; ++pass) {
-      // Only a consistent reconstruction knows the drive well enough to move
-      // ranges along it; before that the series curve's alignment stands.
+      // Only a refined reconstruction knows the drive well enough to move
+      // ranges along it; before that the series curve's alignment stands. One
+      // refused only for the cycles it leaves unexplained counts: the polling
+      // left in the ranges can be what leaves them so (seed site seed 2 with
+      // every effect: every transponder within 7 cm of the truth, 1.7 %
+      // unexplained on the series curve's alignment; every pass refused for
+      // it, the ranges were never moved).
       if (series.polled_within_cycle &&
-          chosen.summary.termination == TerminationType::kConvergence) {
+          (chosen.summary.termination == TerminationType::kConvergence ||
+           std::isfinite(chosen.unexplained_share))) {
         raw = internal::motion_corrected_problem(measured, aligned_problem, drive, chosen.state);
       }
       const internal::RangeCalibration before = calibration;
