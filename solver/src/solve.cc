@@ -276,10 +276,10 @@ constexpr double kScreenFunctionTolerance = 1e-6;
 // A warm start inherits the cycles its reconstruction never placed: the
 // blind start leaves a cycle out where too few of its ranges fit, and no later
 // pass that refines the reconstruction places it again (seed site seed 2 with
-// every effect: 18 cycles, most at the end of the drive where bursts of
-// multipath on five transponders overlap, left out by the offset pass's blind
-// start; the count of unexplained cycles then relocated them from their ranges
-// alone into the reflections' consensus, 2 % unexplained, refused). Each is
+// every effect: all 16 cycles its last pass left unexplained, refused at 3 %,
+// were such cycles, most at the end of the drive where bursts of multipath on
+// six transponders overlap; the count of unexplained cycles placed them from
+// their ranges alone, where the reflections agree). Each is
 // placed by the transponders it ranges, from where its neighbours' line puts
 // it or by multilateration alone, whichever more of its ranges agree with;
 // the screening and every test after it then judge it as any other cycle.
@@ -900,9 +900,9 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
       // ranges along it; before that the series curve's alignment stands. One
       // refused only for the cycles it leaves unexplained counts: the polling
       // left in the ranges can be what leaves them so (seed site seed 2 with
-      // every effect: every transponder within 7 cm of the truth, 1.7 %
-      // unexplained on the series curve's alignment; every pass refused for
-      // it, the ranges were never moved).
+      // every effect: every located transponder within 6.4 cm of the truth,
+      // no pass converged and the ranges were never moved; with the missing
+      // cycles placed but the ranges not moved still refused, 2 % unexplained).
       if (series.polled_within_cycle &&
           (chosen.summary.termination == TerminationType::kConvergence ||
            std::isfinite(chosen.unexplained_share))) {
