@@ -134,7 +134,10 @@ std::optional<nlohmann::json> control_reply_for_line(const std::string& line,
   nlohmann::json request;
   try {
     request = nlohmann::json::parse(line);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {
+    // Not only parse_error: a number too large for a double (1e999) throws
+    // out_of_range, which escaped here and ended the daemon (found by
+    // fuzz_control_request).
     return ControlServer::error_reply(std::string("request is not JSON: ") + shortened(e.what()));
   }
   nlohmann::json reply;
@@ -512,7 +515,7 @@ nlohmann::json control_request(const std::string& socket_path, nlohmann::json re
   }
   try {
     return nlohmann::json::parse(in.substr(0, in.find('\n')));
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error and out_of_range alike
     throw std::runtime_error(socket_path + ": reply is not JSON: " + e.what());
   }
 }

@@ -455,7 +455,8 @@ Survey survey_from_json(const std::string& text) {
   Json root;
   try {
     root = Json::parse(text);
-  } catch (const Json::parse_error& error) {
+  } catch (const Json::exception& error) {
+    // parse_error and out_of_range (a number too large for a double) alike;
     // what() starts with "[json.exception.parse_error.101] ": not for users.
     std::string what = error.what();
     const std::size_t end = what.find("] ");

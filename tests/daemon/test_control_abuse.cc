@@ -384,6 +384,8 @@ TEST_F(ControlAbuse, UnknownCommandsAndBadJsonGetOneClearRefusalEach) {
       {"not json at all", "request is not JSON: "},
       {"{\"v\":1,\"cmd\":\"status\"", "request is not JSON: "},
       {"{\"v\":1,\"cmd\":\"st\xff\xfe\"}", "request is not JSON: "},
+      // A number no double holds: the parser throws out_of_range, not parse_error.
+      {"{\"v\":1,\"cmd\":\"status\",\"id\":1e999}", "request is not JSON: "},
       {std::string("{\"v\":1,\"cmd\":\"status\"}") + std::string(1, '\0') + "garbage",
        "request is not JSON: a NUL byte at column 23"},
       {"[1,2,3]", "request must be a JSON object"},

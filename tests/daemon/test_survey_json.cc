@@ -370,6 +370,14 @@ TEST(SurveyJson, TextThatIsNotJsonIsRefused) {
   }
   EXPECT_THROW(survey_from_json(""), std::invalid_argument);
   EXPECT_THROW(survey_from_json("{\"x_m\": NaN}"), std::invalid_argument);
+  // A number no double holds: the parser throws out_of_range, not parse_error.
+  try {
+    survey_from_json("{\"format_version\": 1e999}");
+    ADD_FAILURE() << "accepted";
+  } catch (const std::invalid_argument& error) {
+    const std::string message = error.what();
+    EXPECT_EQ(message.rfind("survey: number overflow parsing '1e999'", 0), 0U) << message;
+  }
 }
 
 }  // namespace
