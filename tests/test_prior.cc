@@ -170,6 +170,45 @@ const TransponderResult* row_of(const Survey& survey, int id) {
   return nullptr;
 }
 
+struct PriorsHeld {
+  int old = 0;                     // transponders compared with their priors
+  double worst_sigma_ratio = 0.0;  // reported sigma / inflation / prior sigma
+  double worst_move = 0.0;         // in prior sigmas
+};
+
+// The old transponders (ok, with a prior and its sigmas; only those in
+// `ranged` where given) against their priors: each within 4 prior sigmas of
+// it, and, where `check_sigmas`, at least as certain as the prior alone (the
+// covariance has the prior term in it), up to the solve's inflation of every
+// sigma by its residuals. Rows with a sigma 0 were held exactly and are held
+// again: nothing to compare.
+PriorsHeld expect_held_by_priors(const Survey& survey, const Site& site,
+                                 const std::set<int>* ranged, bool check_sigmas) {
+  PriorsHeld held;
+  const double inflation = std::sqrt(std::max(1.0, survey.summary.variance_factor));
+  for (const TransponderPrior& prior : site.priors) {
+    const TransponderResult* row = row_of(survey, prior.id);
+    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
+        !(prior.sigma_y_m > 0.0) || (ranged != nullptr && ranged->count(prior.id) == 0)) {
+      continue;
+    }
+    ++held.old;
+    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
+    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
+    held.worst_move = std::max({held.worst_move, std::abs(row->x_m - prior.x_m) / prior.sigma_x_m,
+                                std::abs(row->y_m - prior.y_m) / prior.sigma_y_m});
+    if (check_sigmas) {
+      EXPECT_GT(row->sigma_x_m, 0.0) << prior.id;
+      const double x_ratio = row->sigma_x_m / inflation / prior.sigma_x_m;
+      const double y_ratio = row->sigma_y_m / inflation / prior.sigma_y_m;
+      EXPECT_LE(x_ratio, 1.0001) << prior.id;
+      EXPECT_LE(y_ratio, 1.0001) << prior.id;
+      held.worst_sigma_ratio = std::max({held.worst_sigma_ratio, x_ratio, y_ratio});
+    }
+  }
+  return held;
+}
+
 TEST(PriorSolve, ShortDriveLocatesTheNewTransponderAndKeepsTheOldOnesByTheirPriors) {
   const Scenario& s = scenario();
   ASSERT_TRUE(s.first.summary.usable()) << s.first.summary.one_line();
@@ -197,26 +236,7 @@ TEST(PriorSolve, ShortDriveLocatesTheNewTransponderAndKeepsTheOldOnesByTheirPrio
   EXPECT_EQ(added->status, TransponderStatus::kOk);
   EXPECT_LE(error, site.tolerance_m);
 
-  int old = 0;
-  for (const TransponderPrior& prior : site.priors) {
-    const TransponderResult* row = row_of(survey, prior.id);
-    // Rows with a sigma 0 were held exactly and are held again: nothing to compare.
-    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
-        !(prior.sigma_y_m > 0.0)) {
-      continue;
-    }
-    ++old;
-    // Consistent with its prior: within 4 sigma of the prior's own uncertainty...
-    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
-    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
-    // ...and at least as certain as the prior alone (the covariance has the
-    // prior term in it), up to the solve's inflation by the residuals.
-    const double inflation = std::sqrt(std::max(1.0, survey.summary.variance_factor));
-    EXPECT_LE(row->sigma_x_m, prior.sigma_x_m * inflation * 1.0001) << prior.id;
-    EXPECT_LE(row->sigma_y_m, prior.sigma_y_m * inflation * 1.0001) << prior.id;
-    EXPECT_GT(row->sigma_x_m, 0.0) << prior.id;
-  }
-  EXPECT_GE(old, 3);
+  EXPECT_GE(expect_held_by_priors(survey, site, nullptr, true).old, 3);
 }
 
 TEST(PriorSolve, AssumedPriorSigmasSetTheReportedUncertainty) {
@@ -378,35 +398,12 @@ TEST(ContinuousPrior, AnAsynchronousShortDriveLocatesTheNewTransponderWithThePri
   EXPECT_EQ(added->status, TransponderStatus::kOk);
   EXPECT_LE(error, site.tolerance_m);
 
-  const double inflation = std::sqrt(std::max(1.0, survey.summary.variance_factor));
-  int old = 0;
-  double worst_ratio = 0.0;
-  double worst_move = 0.0;
-  for (const TransponderPrior& prior : site.priors) {
-    const TransponderResult* row = row_of(survey, prior.id);
-    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
-        !(prior.sigma_y_m > 0.0) || s.short_ids.count(prior.id) == 0) {
-      continue;
-    }
-    ++old;
-    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
-    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
-    // The prior is in the covariance: a sigma, and none above the prior's
-    // own (up to the solve's inflation by its residuals).
-    EXPECT_GT(row->sigma_x_m, 0.0) << prior.id;
-    const double x_ratio = row->sigma_x_m / inflation / prior.sigma_x_m;
-    const double y_ratio = row->sigma_y_m / inflation / prior.sigma_y_m;
-    EXPECT_LE(x_ratio, 1.0001) << prior.id;
-    EXPECT_LE(y_ratio, 1.0001) << prior.id;
-    worst_ratio = std::max({worst_ratio, x_ratio, y_ratio});
-    worst_move = std::max({worst_move, std::abs(row->x_m - prior.x_m) / prior.sigma_x_m,
-                           std::abs(row->y_m - prior.y_m) / prior.sigma_y_m});
-  }
+  const PriorsHeld held = expect_held_by_priors(survey, site, &s.short_ids, true);
   std::printf(
       "%d old transponders with priors: largest sigma / inflation / prior sigma %.3f, largest "
       "move %.2f prior sigmas\n",
-      old, worst_ratio, worst_move);
-  EXPECT_GE(old, 3);
+      held.old, held.worst_sigma_ratio, held.worst_move);
+  EXPECT_GE(held.old, 3);
 }
 
 TEST(ContinuousPrior, AnotherVehiclesRangeOffsetIsEstimatedWithThePriors) {
@@ -492,18 +489,7 @@ TEST(ContinuousPrior, AShortDriveWithOdometryIsPutIntoThePriorsFrame) {
       survey.summary.total_seconds);
   EXPECT_EQ(added->status, TransponderStatus::kOk);
   EXPECT_LE(error, site.tolerance_m);
-  int old = 0;
-  for (const TransponderPrior& prior : site.priors) {
-    const TransponderResult* row = row_of(survey, prior.id);
-    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
-        !(prior.sigma_y_m > 0.0) || s.short_ids.count(prior.id) == 0) {
-      continue;
-    }
-    ++old;
-    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
-    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
-  }
-  EXPECT_GE(old, 3);
+  EXPECT_GE(expect_held_by_priors(survey, site, &s.short_ids, false).old, 3);
 }
 
 TEST(ContinuousPrior, APriorFarOffTheRangesIsNamed) {
@@ -658,31 +644,13 @@ void expect_extended_with_calibration(const CalibratedScenario& s, const std::st
   // The priors are in the joint covariance: an old transponder is reported no
   // less certain than its table said (without the new drive), and consistent
   // with it.
-  int old = 0;
-  double worst_ratio = 0.0;
-  const double inflation = std::sqrt(std::max(1.0, survey.summary.variance_factor));
-  for (const TransponderPrior& prior : site.priors) {
-    const TransponderResult* row = row_of(survey, prior.id);
-    if (row == nullptr || row->status != TransponderStatus::kOk || !(prior.sigma_x_m > 0.0) ||
-        !(prior.sigma_y_m > 0.0) || s.short_ids.count(prior.id) == 0) {
-      continue;
-    }
-    ++old;
-    EXPECT_LE(std::abs(row->x_m - prior.x_m), 4.0 * prior.sigma_x_m) << prior.id;
-    EXPECT_LE(std::abs(row->y_m - prior.y_m), 4.0 * prior.sigma_y_m) << prior.id;
-    EXPECT_GT(row->sigma_x_m, 0.0) << prior.id;
-    // Up to the solve's own inflation of every sigma by its residuals.
-    const double x_ratio = row->sigma_x_m / inflation / prior.sigma_x_m;
-    const double y_ratio = row->sigma_y_m / inflation / prior.sigma_y_m;
-    EXPECT_LE(x_ratio, 1.0001) << prior.id;
-    EXPECT_LE(y_ratio, 1.0001) << prior.id;
-    worst_ratio = std::max({worst_ratio, x_ratio, y_ratio});
-  }
+  const PriorsHeld held = expect_held_by_priors(survey, site, &s.short_ids, true);
   std::printf(
       "%d old transponders with priors; largest sigma / inflation / prior sigma %.3f; variance "
       "factor %.2f; %.2f s\n",
-      old, worst_ratio, survey.summary.variance_factor, survey.summary.total_seconds);
-  EXPECT_GE(old, 3);
+      held.old, held.worst_sigma_ratio, survey.summary.variance_factor,
+      survey.summary.total_seconds);
+  EXPECT_GE(held.old, 3);
 }
 
 TEST(PriorCalibration, ARangeOffsetIsEstimatedWithThePriorsOfAnEarlierSurvey) {
