@@ -27,6 +27,17 @@ std::vector<Anchor> anchors_from_transponders(const Problem& problem, const Stat
   return anchors;
 }
 
+std::vector<Anchor> anchors_from_transponders(const Problem& problem, const State& state, int k,
+                                              const std::vector<char>& allowed) {
+  std::vector<Anchor> anchors;
+  for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+    if (allowed[o] != 0 && state.transponder_active[problem.obs[o].transponder] != 0) {
+      anchors.push_back(transponder_anchor(problem, state, o));
+    }
+  }
+  return anchors;
+}
+
 std::vector<Anchor> anchors_from_transponders(const Problem& problem, const State& state,
                                               const std::vector<int>& observations) {
   std::vector<Anchor> anchors;

@@ -16,8 +16,10 @@ struct Anchor {
 };
 
 // Anchors for placing a position: the active transponders among the
-// observations of cycle k (all of them, or those listed).
+// observations of cycle k (all of them, those `allowed`, or those listed).
 std::vector<Anchor> anchors_from_transponders(const Problem& problem, const State& state, int k);
+std::vector<Anchor> anchors_from_transponders(const Problem& problem, const State& state, int k,
+                                              const std::vector<char>& allowed);
 std::vector<Anchor> anchors_from_transponders(const Problem& problem, const State& state,
                                               const std::vector<int>& observations);
 // Anchors for placing a transponder: the active positions among the listed

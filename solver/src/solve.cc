@@ -208,16 +208,9 @@ internal::StartResult start_from_priors(const Problem& problem, const std::vecto
       state->transponder_active[t] = 1;
     }
   }
-  std::vector<int> observations;
   for (int k = 0; k < problem.num_cycles(); ++k) {
-    observations.clear();
-    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      if (allowed[o] != 0) {
-        observations.push_back(o);
-      }
-    }
     const std::vector<internal::Anchor> anchors =
-        internal::anchors_from_transponders(problem, *state, observations);
+        internal::anchors_from_transponders(problem, *state, k, allowed);
     if (anchors.size() < 3) {
       continue;
     }
@@ -288,19 +281,12 @@ int locate_missing_positions(const Problem& problem, const std::vector<char>& al
   const double inlier_limit = std::max(4.0 * sigma, 0.1);
   const internal::RobustLoss loss{Loss::kCauchy, std::max(3.0 * sigma, 0.05)};
   int located_count = 0;
-  std::vector<int> observations;
   for (int k = 0; k < problem.num_cycles(); ++k) {
     if (state->position_active[k] != 0) {
       continue;
     }
-    observations.clear();
-    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      if (allowed[o] != 0) {
-        observations.push_back(o);
-      }
-    }
     const std::vector<internal::Anchor> anchors =
-        internal::anchors_from_transponders(problem, *state, observations);
+        internal::anchors_from_transponders(problem, *state, k, allowed);
     if (anchors.size() < 3) {
       continue;
     }
