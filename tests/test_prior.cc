@@ -170,6 +170,12 @@ const TransponderResult* row_of(const Survey& survey, int id) {
   return nullptr;
 }
 
+// How far a row of the table is from the simulated truth of its transponder.
+double distance_to_truth(const TransponderResult& row, const std::map<int, TruePosition>& truth) {
+  const TruePosition& p = truth.at(row.id);
+  return std::hypot(row.x_m - p.x_m, row.y_m - p.y_m);
+}
+
 struct PriorsHeld {
   int old = 0;                     // transponders compared with their priors
   double worst_sigma_ratio = 0.0;  // reported sigma / inflation / prior sigma
@@ -226,8 +232,7 @@ TEST(PriorSolve, ShortDriveLocatesTheNewTransponderAndKeepsTheOldOnesByTheirPrio
 
   const TransponderResult* added = row_of(survey, s.new_id);
   ASSERT_NE(added, nullptr);
-  const TruePosition& truth = s.truth.at(s.new_id);
-  const double error = std::hypot(added->x_m - truth.x_m, added->y_m - truth.y_m);
+  const double error = distance_to_truth(*added, s.truth);
   std::printf(
       "short drive: %zu ranges, %d cycles, %zu transponders; new transponder %d: error "
       "%.4f m, radius95 %.4f m, status %s; variance factor %.2f\n",
@@ -388,8 +393,7 @@ TEST(ContinuousPrior, AnAsynchronousShortDriveLocatesTheNewTransponderWithThePri
   ASSERT_TRUE(survey.summary.usable()) << survey.summary.one_line();
   const TransponderResult* added = row_of(survey, s.new_id);
   ASSERT_NE(added, nullptr);
-  const TruePosition& truth = s.truth.at(s.new_id);
-  const double error = std::hypot(added->x_m - truth.x_m, added->y_m - truth.y_m);
+  const double error = distance_to_truth(*added, s.truth);
   std::printf(
       "asynchronous short drive: %zu ranges, %zu transponders; new transponder %d: error %.4f m, "
       "radius95 %.4f m, status %s; variance factor %.2f; %.2f s\n",
@@ -423,8 +427,7 @@ TEST(ContinuousPrior, AnotherVehiclesRangeOffsetIsEstimatedWithThePriors) {
   const RangeCalibrationResult& offset = survey.range_calibration.front();
   const TransponderResult* added = row_of(survey, s.new_id);
   ASSERT_NE(added, nullptr);
-  const TruePosition& truth = s.truth.at(s.new_id);
-  const double error = std::hypot(added->x_m - truth.x_m, added->y_m - truth.y_m);
+  const double error = distance_to_truth(*added, s.truth);
   std::printf(
       "range offset %.4f +- %.4f m (truth 0.2); new transponder %d: error %.4f m, "
       "radius95 %.4f m, status %s\n",
@@ -480,8 +483,7 @@ TEST(ContinuousPrior, AShortDriveWithOdometryIsPutIntoThePriorsFrame) {
   EXPECT_TRUE(survey.free_frame.empty()) << survey.free_frame;
   const TransponderResult* added = row_of(survey, s.new_id);
   ASSERT_NE(added, nullptr);
-  const TruePosition& truth = s.truth.at(s.new_id);
-  const double error = std::hypot(added->x_m - truth.x_m, added->y_m - truth.y_m);
+  const double error = distance_to_truth(*added, s.truth);
   std::printf(
       "with odometry (%zu steps): new transponder %d: error %.4f m, radius95 %.4f m, "
       "status %s; %.2f s\n",
@@ -633,8 +635,7 @@ void expect_extended_with_calibration(const CalibratedScenario& s, const std::st
   for (int id : s.new_ids) {
     const TransponderResult* added = row_of(survey, id);
     ASSERT_NE(added, nullptr) << id;
-    const TruePosition& p = s.truth.at(id);
-    const double error = std::hypot(added->x_m - p.x_m, added->y_m - p.y_m);
+    const double error = distance_to_truth(*added, s.truth);
     std::printf("new transponder %d: error %.4f m, radius95 %.4f m, status %s\n", id, error,
                 added->error_radius95_m, to_string(added->status));
     EXPECT_EQ(added->status, TransponderStatus::kOk) << id;
