@@ -41,7 +41,8 @@ class StraightTrack : public ::testing::TestWithParam<int> {};
 // The straight crane rail: every transponder without a known coordinate has
 // an undecidable side. Each of them is ambiguous with the truth among its two
 // candidates; none is ok (or poor) away from the truth. A refused solve
-// reports no position at all, which is never silent either.
+// would report no position at all, which is never silent either, but a
+// crane rail is the site this is for: seeds 1-5 are held to a survey.
 TEST_P(StraightTrack, UndecidableSidesAreAmbiguousNeverOk) {
   SimulationOptions options;
   options.kind = SiteKind::kStraight;
@@ -49,6 +50,7 @@ TEST_P(StraightTrack, UndecidableSidesAreAmbiguousNeverOk) {
   const Simulation simulation = simulate(options);
   const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
   std::printf("[straight %d] %s\n", GetParam(), survey.summary.one_line().c_str());
+  EXPECT_TRUE(survey.summary.usable()) << survey.summary.message;
   const std::map<int, TruePosition> truth = truth_by_id(simulation);
   const double tolerance = simulation.site.tolerance_m;
   int ambiguous = 0;

@@ -598,7 +598,9 @@ Attempt run_attempts(const Problem& problem, const Site& site, const SolveOption
 // known values. So each such transponder is tried on its other place, the
 // whole survey refined from there over every range but the multipath ones;
 // where that fits decisively better (by more than the mirror test's margin)
-// the survey is screened and refined again from it. Returns whether it was.
+// the survey is screened and refined again from it. Returns whether it was
+// (then `chosen` is converged, also where it had been refused for its
+// unexplained cycles).
 bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
                                   const SolveOptions& options, Attempt* chosen) {
   const double sigma = site.range_sigma_m;
@@ -664,12 +666,17 @@ bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
     summary.unexplained_cycle_share =
         internal::count_unexplained_cycles(problem, chosen->state, sigma).share();
   }
+  // One refused for its unexplained cycles must come out explaining enough of them.
+  const double unexplained_limit =
+      before.summary.termination == TerminationType::kConvergence
+          ? std::max(before.summary.unexplained_cycle_share, internal::kMaxUnexplainedShare)
+          : internal::kMaxUnexplainedShare;
   if (summary.termination != TerminationType::kConvergence ||
-      summary.unexplained_cycle_share >
-          std::max(before.summary.unexplained_cycle_share, internal::kMaxUnexplainedShare)) {
+      summary.unexplained_cycle_share > unexplained_limit) {
     *chosen = before;
     return false;
   }
+  chosen->unexplained_share = summary.unexplained_cycle_share;
   return true;
 }
 
@@ -976,11 +983,20 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
     }
   }
 
-  const bool refused_for_unexplained_cycles =
+  bool refused_for_unexplained_cycles =
       chosen.summary.termination != TerminationType::kConvergence &&
       std::isfinite(chosen.unexplained_share);
-  if (chosen.summary.termination == TerminationType::kConvergence) {
-    settle_sides_of_partly_known(problem, site, options, &chosen);
+  // A partly known transponder on the wrong one of its two places leaves the
+  // cycles near it unexplained, so the side is settled on a reconstruction
+  // refused for that too (straight seed 4: transponder 6, y known, 17 m off
+  // on its known line; 1.6 % of the cycles unexplained, refused; on its other
+  // place 1.0 %, converged, every test after it passed).
+  if (chosen.summary.termination == TerminationType::kConvergence ||
+      (refused_for_unexplained_cycles && has_state(problem, chosen))) {
+    if (settle_sides_of_partly_known(problem, site, options, &chosen)) {
+      refused_for_unexplained_cycles = false;
+      chosen.consistency_tested = false;  // a new state: its residuals are tested below
+    }
   } else if (has_priors(problem) && has_state(problem, chosen) &&
              chosen.summary.unexplained_cycle_share > 0.0) {
     // A prior held wrong by its tight sigma (a transponder moved since the
