@@ -563,6 +563,52 @@ TEST(SchurSolverTest, ThreadedReductionMatchesSerialAndReference) {
   }
 }
 
+// The closed-form 2 x 2 solve against Eigen's LDLT with its condition
+// estimate, the dense reference the point fits used before it.
+TEST(SmallSystemTest, ClosedFormSolveMatchesLdltAndRefusesWhatLdltWould) {
+  std::mt19937 random(7);
+  std::uniform_real_distribution<double> entry(-3.0, 3.0);
+  int solved = 0;
+  for (int trial = 0; trial < 2000; ++trial) {
+    const Eigen::Matrix2d a = Eigen::Matrix2d::NullaryExpr([&]() { return entry(random); });
+    const Mat2 m = a * a.transpose() + Mat2::Identity() * 1e-6;
+    const Vec2 b(entry(random), entry(random));
+    const Eigen::LDLT<Mat2> ldlt(m);
+    Vec2 x;
+    const bool ok = solve_spd(m, b, &x, 1e-8);
+    ASSERT_EQ(ok, ldlt.rcond() > 1e-8) << "trial " << trial << ": rcond " << ldlt.rcond();
+    if (!ok) {
+      continue;
+    }
+    ++solved;
+    const Vec2 reference = ldlt.solve(b);
+    EXPECT_LE((x - reference).norm(), 1e-9 * (1.0 + reference.norm())) << "trial " << trial;
+    Mat2 inverse;
+    ASSERT_TRUE(invert_spd(m, &inverse)) << "trial " << trial;
+    EXPECT_LE((inverse * m - Mat2::Identity()).norm(), 1e-8) << "trial " << trial;
+  }
+  EXPECT_GT(solved, 1900);
+  Vec2 untouched(5.0, 6.0);
+  Mat2 indefinite;
+  indefinite << 1.0, 2.0, 2.0, 1.0;
+  EXPECT_FALSE(solve_spd(indefinite, Vec2(1.0, 1.0), &untouched));
+  Mat2 negative = -Mat2::Identity();
+  EXPECT_FALSE(solve_spd(negative, Vec2(1.0, 1.0), &untouched));
+  Mat2 singular;
+  singular << 1.0, 1.0, 1.0, 1.0;
+  EXPECT_FALSE(solve_spd(singular, Vec2(1.0, 1.0), &untouched));
+  Mat2 thin = Mat2::Identity();
+  thin(1, 1) = 1e-9;
+  EXPECT_FALSE(solve_spd(thin, Vec2(1.0, 1.0), &untouched, 1e-8));
+  EXPECT_EQ(untouched, Vec2(5.0, 6.0));
+  Vec2 x;
+  ASSERT_TRUE(solve_spd(thin, Vec2(1.0, 1e-9), &x, 1e-10));
+  EXPECT_NEAR(x(0), 1.0, 1e-12);
+  EXPECT_NEAR(x(1), 1.0, 1e-6);
+  Mat2 inverse;
+  EXPECT_FALSE(invert_spd(singular, &inverse));
+}
+
 TEST(WorkerPoolTest, EveryIndexOnceOverManyRunsAndSizes) {
   for (int threads : {1, 2, 3}) {
     SCOPED_TRACE("threads " + std::to_string(threads));

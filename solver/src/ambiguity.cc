@@ -3,6 +3,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "multilateration.h"
 #include "uncertainty.h"
@@ -56,7 +57,8 @@ LeastSquaresFit fit_with_drive_held(const std::vector<Anchor>& anchors, const Ve
     for (int tries = 0; tries < 10 && !improved; ++tries) {
       Mat2 damped = normal;
       damped.diagonal() *= 1.0 + lambda;
-      const Vec2 step = damped.ldlt().solve(-gradient);
+      Vec2 step = Vec2::Constant(std::numeric_limits<double>::quiet_NaN());
+      solve_spd(damped, -gradient, &step);  // left not finite where damped is singular
       const Vec2 candidate = fit.point + step;
       const double cost = squared_residuals(anchors, candidate);
       if (step.allFinite() && cost <= fit.cost) {

@@ -56,18 +56,6 @@ Mat2 damped(const Mat2& m, double lambda) {
   return out;
 }
 
-// Inverse of a symmetric 2x2 block; false if it is not positive definite.
-bool invert_spd(const Mat2& m, Mat2* inverse) {
-  const double det = m(0, 0) * m(1, 1) - m(0, 1) * m(1, 0);
-  const double scale = std::max(std::abs(m(0, 0)), std::abs(m(1, 1)));
-  if (!(m(0, 0) > 0.0) || !(det > 1e-14 * scale * scale)) {
-    return false;
-  }
-  *inverse << m(1, 1), -m(0, 1), -m(1, 0), m(0, 0);
-  *inverse /= det;
-  return true;
-}
-
 // Below this many cycles a second thread does not pay for its hand-over (at
 // the paper's 5 000 cycles a reduction is a few hundred microseconds).
 constexpr int kMinCyclesForThreads = 20000;

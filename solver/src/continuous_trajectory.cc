@@ -505,7 +505,10 @@ bool multilaterate(const std::vector<Vec2>& points, const std::vector<double>& r
     if (eigen.eigenvalues()(0) <= 1e-9 * std::max(eigen.eigenvalues()(1), 1e-12)) {
       return false;
     }
-    const Vec2 step = -h.ldlt().solve(g);
+    Vec2 step;
+    if (!solve_spd(h, -g, &step)) {
+      return false;
+    }
     t += step;
     if (step.norm() < 1e-6) {
       break;

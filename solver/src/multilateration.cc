@@ -188,8 +188,11 @@ PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const 
       Mat2 damped_h = h;
       damped_h(0, 0) += lambda * std::max(h(0, 0), 1e-9);
       damped_h(1, 1) += lambda * std::max(h(1, 1), 1e-9);
-      const Vec2 step = -damped_h.ldlt().solve(g);
-      const Vec2 candidate = fit.point + step;
+      Vec2 step = Vec2::Constant(std::numeric_limits<double>::quiet_NaN());
+      if (solve_spd(damped_h, g, &step)) {
+        step = -step;
+      }
+      const Vec2 candidate = fit.point + step;  // not finite where damped_h was singular
       const double new_cost = evaluate(candidate, nullptr, nullptr);
       if (std::isfinite(new_cost) && new_cost < cost) {
         const double decrease = cost - new_cost;

@@ -19,6 +19,37 @@ namespace lprcal::internal {
 using Vec2 = Eigen::Vector2d;
 using Mat2 = Eigen::Matrix2d;
 
+// The 2 x 2 symmetric systems of one point or one cycle, in closed form:
+// Eigen's LDLT with its condition estimate took 6 % of the samples of a
+// port-sized solve for them (docs/performance.md).
+
+// Inverse of a symmetric 2 x 2 block; false if it is not positive definite
+// (or singular to working precision against its diagonal).
+inline bool invert_spd(const Mat2& m, Mat2* inverse) {
+  const double det = m(0, 0) * m(1, 1) - m(0, 1) * m(1, 0);
+  const double scale = std::max(std::abs(m(0, 0)), std::abs(m(1, 1)));
+  if (!(m(0, 0) > 0.0) || !(det > 1e-14 * scale * scale)) {
+    return false;
+  }
+  *inverse << m(1, 1), -m(0, 1), -m(1, 0), m(0, 0);
+  *inverse /= det;
+  return true;
+}
+
+// x = m^-1 b for a symmetric 2 x 2 m; false if m is not positive definite
+// or its reciprocal condition number in the 1-norm, det / |m|_1^2 for a
+// symmetric 2 x 2, is not above `min_rcond`. `x` is untouched then.
+inline bool solve_spd(const Mat2& m, const Vec2& b, Vec2* x, double min_rcond = 1e-14) {
+  const double det = m(0, 0) * m(1, 1) - m(0, 1) * m(1, 0);
+  const double norm1 =
+      std::max(std::abs(m(0, 0)) + std::abs(m(1, 0)), std::abs(m(0, 1)) + std::abs(m(1, 1)));
+  if (!(m(0, 0) > 0.0) || !(det > min_rcond * norm1 * norm1)) {
+    return false;
+  }
+  *x << (m(1, 1) * b(0) - m(0, 1) * b(1)) / det, (m(0, 0) * b(1) - m(1, 0) * b(0)) / det;
+  return x->allFinite();
+}
+
 struct Observation {
   int transponder = 0;   // dense transponder index
   double range_m = 0.0;  // measured slant range

@@ -46,12 +46,8 @@ bool fit_point(const std::vector<Ranged>& ranged, const std::vector<char>& use, 
       normal += gradient * gradient.transpose();
       rhs += gradient * (ranged[i].range_m - predicted);
     }
-    const Eigen::LDLT<Mat2> ldlt(normal);
-    if (ldlt.info() != Eigen::Success || !(ldlt.rcond() > 1e-8)) {
-      return false;
-    }
-    const Vec2 step = ldlt.solve(rhs);
-    if (!step.allFinite()) {
+    Vec2 step;
+    if (!solve_spd(normal, rhs, &step, 1e-8)) {
       return false;
     }
     *point += step;
