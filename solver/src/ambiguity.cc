@@ -96,6 +96,8 @@ std::vector<std::vector<int>> used_observations_by_transponder(const Problem& pr
   return by_transponder;
 }
 
+}  // namespace
+
 MirrorTest test_mirror_with_anchors(const std::vector<Anchor>& anchors, const Vec2& solved,
                                     const std::array<bool, 2>& fixed, const Vec2& known,
                                     double sigma0_squared, double same_point_m) {
@@ -130,6 +132,8 @@ bool mirror_fits_alike(double cost_difference, std::size_t ranges) {
   return cost_difference <= std::max(kMirrorChiSquare, static_cast<double>(ranges));
 }
 
+namespace {
+
 double median(std::vector<double> values) {
   if (values.empty()) {
     return 0.0;
@@ -153,29 +157,27 @@ MirrorTest test_mirror_image(const Problem& problem, const State& state,
                                   sigma0_squared, 0.0);
 }
 
-void classify_degenerate_geometry(const Problem& problem, const Site& site, const State& state,
-                                  const std::vector<char>& allowed,
-                                  const JointRefinement& refine_jointly, Survey* survey) {
+void classify_degenerate_geometry(const std::vector<TransponderGeometry>& geometry,
+                                  const Site& site, const RefinementFrom& refine_from,
+                                  Survey* survey) {
   Summary& summary = survey->summary;
   const double sigma0_squared =
       site.range_sigma_m * site.range_sigma_m * std::max(1.0, summary.variance_factor);
-  const std::vector<std::vector<int>> by_transponder =
-      used_observations_by_transponder(problem, state, allowed);
   double solved_cost = kNotGiven;  // the joint cost of the solution, refined once when needed
-  for (int t = 0; t < problem.num_transponders(); ++t) {
-    TransponderResult& row = survey->transponders[static_cast<std::size_t>(t)];
+  for (std::size_t t = 0; t < geometry.size(); ++t) {
+    TransponderResult& row = survey->transponders[t];
     if (row.status != TransponderStatus::kOk && row.status != TransponderStatus::kPoor) {
       continue;
     }
-    const std::vector<Anchor> anchors =
-        anchors_from_positions(problem, state, by_transponder[static_cast<std::size_t>(t)]);
+    const TransponderGeometry& g = geometry[t];
+    const std::vector<Anchor>& anchors = g.anchors;
     // A linearised covariance describes errors small against the distances
     // they were measured over; a 95 % radius of a fifth of the typical
     // horizontal distance to the antenna is no position any more.
     std::vector<double> distances;
     distances.reserve(anchors.size());
     for (const Anchor& a : anchors) {
-      distances.push_back((state.transponder[t] - a.point).norm());
+      distances.push_back((g.solved - a.point).norm());
     }
     const double typical_distance = median(distances);
     if (anchors.size() < 3 || !(row.error_radius95_m <= 0.2 * typical_distance)) {
@@ -185,24 +187,22 @@ void classify_degenerate_geometry(const Problem& problem, const Site& site, cons
       continue;
     }
     // Two candidates within the tolerance of each other are one answer.
-    const MirrorTest held =
-        test_mirror_with_anchors(anchors, state.transponder[t], problem.fixed[t], problem.known[t],
-                                 sigma0_squared, site.tolerance_m);
+    const MirrorTest held = test_mirror_with_anchors(anchors, g.solved, g.fixed, g.known,
+                                                     sigma0_squared, site.tolerance_m);
     if (!held.tested || !held.distinct) {
       continue;  // the mirror image is no minimum even for this drive: the drive decides
     }
     if (std::isnan(solved_cost)) {
-      State refined = state;
-      solved_cost = refine_jointly(&refined);
+      Vec2 unmoved = g.solved;
+      solved_cost = refine_from(-1, &unmoved);
     }
-    State mirrored = state;
-    mirrored.transponder[t] = held.alternative;
-    const double mirrored_cost = refine_jointly(&mirrored);
+    Vec2 refined_mirror = held.alternative;
+    const double mirrored_cost = refine_from(static_cast<int>(t), &refined_mirror);
     MirrorTest test;
-    test.alternative = mirrored.transponder[t];
+    test.alternative = refined_mirror;
     test.cost_difference = 2.0 * (mirrored_cost - solved_cost) / sigma0_squared;
-    test.distinct = test.alternative.allFinite() &&
-                    (test.alternative - state.transponder[t]).norm() > site.tolerance_m;
+    test.distinct =
+        test.alternative.allFinite() && (test.alternative - g.solved).norm() > site.tolerance_m;
     if (!std::isfinite(test.cost_difference) || !test.distinct ||
         !mirror_fits_alike(test.cost_difference, anchors.size())) {
       continue;
@@ -237,6 +237,33 @@ void classify_degenerate_geometry(const Problem& problem, const Site& site, cons
   for (const TransponderResult& row : survey->transponders) {
     count_status(row.status, &summary);
   }
+}
+
+void classify_degenerate_geometry(const Problem& problem, const Site& site, const State& state,
+                                  const std::vector<char>& allowed,
+                                  const JointRefinement& refine_jointly, Survey* survey) {
+  const std::vector<std::vector<int>> by_transponder =
+      used_observations_by_transponder(problem, state, allowed);
+  std::vector<TransponderGeometry> geometry(static_cast<std::size_t>(problem.num_transponders()));
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    TransponderGeometry& g = geometry[static_cast<std::size_t>(t)];
+    g.anchors = anchors_from_positions(problem, state, by_transponder[static_cast<std::size_t>(t)]);
+    g.solved = state.transponder[t];
+    g.fixed = problem.fixed[t];
+    g.known = problem.known[t];
+  }
+  const RefinementFrom refine_from = [&](int t, Vec2* position) {
+    State refined = state;
+    if (t >= 0) {
+      refined.transponder[t] = *position;
+    }
+    const double cost = refine_jointly(&refined);
+    if (t >= 0) {
+      *position = refined.transponder[t];
+    }
+    return cost;
+  };
+  classify_degenerate_geometry(geometry, site, refine_from, survey);
 }
 
 }  // namespace lprcal::internal

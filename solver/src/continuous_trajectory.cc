@@ -15,12 +15,14 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <map>
 #include <numbers>
 #include <string>
 #include <vector>
 
+#include "ambiguity.h"
 #include "lprcal/error.h"
 #include "lprcal/solve.h"
 #include "lprcal/trajectory.h"
@@ -643,6 +645,141 @@ void check_priors(const Model& model, const Layout& layout, const Site& site,
                    detail);
 }
 
+// The antenna positions of each transponder's used ranges, interpolated at
+// their instants, for the mirror test. The range corrections are taken out
+// so that the anchors carry geometric ranges.
+std::vector<TransponderGeometry> geometry_of(const Model& model, const Values& values) {
+  std::vector<TransponderGeometry> geometry(model.ids.size());
+  for (std::size_t t = 0; t < model.ids.size(); ++t) {
+    geometry[t].solved = values.transponder[t];
+    geometry[t].fixed = model.fixed[t];
+    geometry[t].known = model.held[t];
+  }
+  for (const RangeObs& o : model.obs) {
+    if (!o.allowed) {
+      continue;
+    }
+    double range = o.range_m;
+    if (!values.offset.empty()) {
+      range -= values.offset[offset_index(model, o.transponder)];
+    }
+    range /= values.scale;
+    geometry[o.transponder].anchors.push_back(Anchor{interpolated(values, o), range, o.dz});
+  }
+  return geometry;
+}
+
+// Iterations of the joint refinement from a mirror image: one the drive
+// decides is far worse within a few, one it does not converges as fast as
+// the solve did (as in the per-cycle solve).
+constexpr int kMirrorRefinementIterations = 15;
+
+// The knot chain bends to the transponder: the mirror image is judged after
+// refining the whole path with it, over the ranges the solve kept.
+RefinementFrom refinement_from(const Model& model, const Layout& layout,
+                               const SolveOptions& options, const Values& solved) {
+  SolveOptions mirror_options = options;
+  mirror_options.max_iterations = std::min(options.max_iterations, kMirrorRefinementIterations);
+  return [&model, &layout, mirror_options, &solved](int t, Vec2* position) {
+    Values values = solved;
+    if (t >= 0) {
+      values.transponder[static_cast<std::size_t>(t)] = *position;
+    }
+    const LmOutcome lm = levenberg_marquardt(model, layout, mirror_options, &values);
+    if (t >= 0) {
+      *position = values.transponder[static_cast<std::size_t>(t)];
+    }
+    // The cost is in units of sigma^2 and not halved: 1/2 sum rho(e^2) in m^2.
+    return lm.termination == TerminationType::kFailure
+               ? kNotGiven
+               : 0.5 * model.sigma * model.sigma * lm.final_cost;
+  };
+}
+
+// Known transponders whose side the frame fit chooses (2^n fits).
+constexpr std::size_t kMaxOpenSidesInFrameFit = 8;
+
+// The mirror image of a transponder's start about the straight line of the
+// dead-reckoned positions that ranged it, re-fitted there, where it fits the
+// ranges as well as the start by the rule of the mirror test (at the start's
+// own residual variance: the dead-reckoned path is metres off); NaN where the
+// path decides the side.
+Vec2 mirror_in_start(const std::vector<Vec2>& points, const std::vector<double>& ranges, double dz,
+                     const Vec2& start) {
+  std::vector<Anchor> anchors;
+  anchors.reserve(points.size());
+  double squares = 0.0;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    anchors.push_back(Anchor{points[i], ranges[i], dz});
+    const double e = std::sqrt((start - points[i]).squaredNorm() + dz * dz) - ranges[i];
+    squares += e * e;
+  }
+  const double variance = std::max(squares / static_cast<double>(points.size()), 1e-6);
+  const MirrorTest test =
+      test_mirror_with_anchors(anchors, start, {false, false}, Vec2::Zero(), variance, 1.0);
+  if (!test.tested || !test.distinct || !mirror_fits_alike(test.cost_difference, anchors.size())) {
+    return Vec2::Constant(kNotGiven);
+  }
+  return test.alternative;
+}
+
+struct RigidFit {
+  double angle = 0.0;
+  Vec2 shift = Vec2::Zero();
+  double misfit = 0.0;  // sum of squared misfits of the known coordinates, m^2
+};
+
+// The rotation and shift taking the start values onto the known
+// coordinates: a similarity by linear least squares, normalised to a
+// rotation.
+RigidFit fit_to_known(const Model& model, const std::vector<char>& placed,
+                      const std::vector<Vec2>& starts) {
+  std::vector<double> b;
+  std::vector<Eigen::RowVector4d> rows;
+  for (std::size_t t = 0; t < starts.size(); ++t) {
+    if (placed[t] == 0) {
+      continue;
+    }
+    const Vec2 s = starts[t];
+    // x' = c*x - s*y + tx ; y' = s*x + c*y + ty
+    if (model.fixed[t][0]) {
+      rows.push_back(Eigen::RowVector4d(s.x(), -s.y(), 1.0, 0.0));
+      b.push_back(model.held[t].x());
+    }
+    if (model.fixed[t][1]) {
+      rows.push_back(Eigen::RowVector4d(s.y(), s.x(), 0.0, 1.0));
+      b.push_back(model.held[t].y());
+    }
+  }
+  Eigen::MatrixXd a(static_cast<int>(rows.size()), 4);
+  Eigen::VectorXd bv(static_cast<int>(rows.size()));
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    a.row(static_cast<int>(i)) = rows[i];
+    bv(static_cast<int>(i)) = b[i];
+  }
+  const Eigen::Vector4d x = a.colPivHouseholderQr().solve(bv);
+  RigidFit fit;
+  fit.angle = std::atan2(x(1), x(0));
+  fit.shift = Vec2(x(2), x(3));
+  // The misfit of the rotation itself: a start on the wrong side shows as a
+  // similarity far from a unit scale.
+  const double c = std::cos(fit.angle);
+  const double s = std::sin(fit.angle);
+  double sum[2] = {0.0, 0.0};
+  int count[2] = {0, 0};
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const int axis = rows[i](2) != 0.0 ? 0 : 1;
+    sum[axis] += b[i] - (c * rows[i](0) + s * rows[i](1));
+    ++count[axis];
+  }
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    const int axis = rows[i](2) != 0.0 ? 0 : 1;
+    const double e = c * rows[i](0) + s * rows[i](1) + sum[axis] / count[axis] - b[i];
+    fit.misfit += e * e;
+  }
+  return fit;
+}
+
 }  // namespace
 
 // Start values of a drive without odometry: its ranges gathered into short
@@ -993,6 +1130,7 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
   // Start values of the transponders from the dead-reckoned path.
   values.transponder.assign(num_t, Vec2::Zero());
   values.offset.assign(model.num_offsets(), 0.0);
+  std::vector<Vec2> start_mirror(num_t, Vec2::Constant(kNotGiven));
   {
     std::vector<std::vector<Vec2>> points(num_t);
     std::vector<std::vector<double>> ranges(num_t);
@@ -1012,7 +1150,9 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
                          &values.transponder[t])) {
         placed[t] = 0;
         values.transponder[t] = Vec2::Zero();
+        continue;
       }
+      start_mirror[t] = mirror_in_start(points[t], ranges[t], dz, values.transponder[t]);
     }
     model.obs.erase(std::remove_if(model.obs.begin(), model.obs.end(),
                                    [&](const RangeObs& o) { return placed[o.transponder] == 0; }),
@@ -1047,38 +1187,43 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
   } else {
     // Into the site frame: the rigid motion that best fits the known
     // coordinates (fully known transponders, and single known values on the
-    // others through their start values).
-    std::vector<double> b;
-    std::vector<Eigen::RowVector4d> rows;
+    // others through their start values). A known transponder seen only from
+    // a straight stretch of the dead-reckoned path may have been placed on
+    // the wrong side of it, which turns the whole frame: each such side is
+    // chosen by the misfit of the rigid motion.
+    std::vector<int> open_sides;
     for (int t = 0; t < num_t; ++t) {
       // A transponder the start did not locate has no start value to fit
       // (a short drive with priors on transponders it barely ranges: their
       // zeros turned the fit and left the path 77 m off).
-      if (placed[t] == 0) {
-        continue;
-      }
-      const Vec2 s = values.transponder[t];
-      // x' = c*x - s*y + tx ; y' = s*x + c*y + ty  (c, s free: a similarity,
-      // then normalised to a rotation)
-      if (model.fixed[t][0]) {
-        rows.push_back(Eigen::RowVector4d(s.x(), -s.y(), 1.0, 0.0));
-        b.push_back(model.held[t].x());
-      }
-      if (model.fixed[t][1]) {
-        rows.push_back(Eigen::RowVector4d(s.y(), s.x(), 0.0, 1.0));
-        b.push_back(model.held[t].y());
+      if (placed[t] != 0 && (model.fixed[t][0] || model.fixed[t][1]) &&
+          start_mirror[t].allFinite() && open_sides.size() < kMaxOpenSidesInFrameFit) {
+        open_sides.push_back(t);
       }
     }
-    Eigen::MatrixXd a(static_cast<int>(rows.size()), 4);
-    Eigen::VectorXd bv(static_cast<int>(rows.size()));
-    for (std::size_t i = 0; i < rows.size(); ++i) {
-      a.row(static_cast<int>(i)) = rows[i];
-      bv(static_cast<int>(i)) = b[i];
+    RigidFit fit;
+    std::uint32_t best_flips = 0;
+    for (std::uint32_t flips = 0; flips < (1U << open_sides.size()); ++flips) {
+      std::vector<Vec2> starts = values.transponder;
+      for (std::size_t i = 0; i < open_sides.size(); ++i) {
+        if ((flips >> i) & 1U) {
+          starts[open_sides[i]] = start_mirror[open_sides[i]];
+        }
+      }
+      const RigidFit candidate = fit_to_known(model, placed, starts);
+      if (flips == 0 || candidate.misfit < fit.misfit) {
+        fit = candidate;
+        best_flips = flips;
+      }
     }
-    const Eigen::Vector4d x = a.colPivHouseholderQr().solve(bv);
-    const double angle = std::atan2(x(1), x(0));
+    for (std::size_t i = 0; i < open_sides.size(); ++i) {
+      if ((best_flips >> i) & 1U) {
+        values.transponder[open_sides[i]] = start_mirror[open_sides[i]];
+      }
+    }
+    const double angle = fit.angle;
     const Mat2 r = rotation(angle);
-    const Vec2 shift(x(2), x(3));
+    const Vec2 shift = fit.shift;
     for (Vec2& p : values.position) {
       p = r * p + shift;
     }
@@ -1337,6 +1482,11 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
   summary.ranges_total = static_cast<int>(drive.ranges.size());
   summary.ranges_used = total_used;
   summary.residual_rms_m = total_used > 0 ? std::sqrt(total_squares / total_used) : 0.0;
+  if (summary.termination == TerminationType::kConvergence) {
+    report("mirror test", 0.95);
+    classify_degenerate_geometry(geometry_of(model, values), site,
+                                 refinement_from(model, layout, options, values), &survey);
+  }
   summary.total_seconds = seconds_since(started);
   report("done", 1.0);
   return survey;
