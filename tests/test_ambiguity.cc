@@ -85,6 +85,8 @@ void expect_undecidable_sides_ambiguous(const Simulation& simulation, const Surv
 
 class StraightTrack : public ::testing::TestWithParam<int> {};
 
+// A refused solve would be never silent either, but a crane rail is the
+// site this is for: seeds 1-5 are held to a survey.
 TEST_P(StraightTrack, UndecidableSidesAreAmbiguousNeverOk) {
   SimulationOptions options;
   options.kind = SiteKind::kStraight;
@@ -92,6 +94,7 @@ TEST_P(StraightTrack, UndecidableSidesAreAmbiguousNeverOk) {
   const Simulation simulation = simulate(options);
   const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
   std::printf("[straight %d] %s\n", GetParam(), survey.summary.one_line().c_str());
+  EXPECT_TRUE(survey.summary.usable()) << survey.summary.message;
   expect_undecidable_sides_ambiguous(simulation, survey);
 }
 
