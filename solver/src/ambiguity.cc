@@ -121,6 +121,13 @@ MirrorTest test_mirror_with_anchors(const std::vector<Anchor>& anchors, const Ve
   return test;
 }
 
+// Where a joint refinement from the mirror image found it alike, the mirror
+// had cost at most 502 sigma0^2 per range more with the drive held
+// (per-cycle straight seed 1; docs/solver.md has the figures). Twenty times
+// that is decided without one: each such refinement seen (priors, loop,
+// figure eight) fell back to the solution or stayed 20-93 per range worse.
+constexpr double kMirrorHeldDecided = 10000.0;
+
 // Alike: statistically indistinguishable, or worse by less than one range
 // variance per range. The second half is what a straight drive measures: the
 // drive reconstructed with the transponder on either side bends a little to
@@ -191,6 +198,9 @@ void classify_degenerate_geometry(const std::vector<TransponderGeometry>& geomet
                                                      sigma0_squared, site.tolerance_m);
     if (!held.tested || !held.distinct) {
       continue;  // the mirror image is no minimum even for this drive: the drive decides
+    }
+    if (held.cost_difference > kMirrorHeldDecided * static_cast<double>(anchors.size())) {
+      continue;  // far beyond what the drive bending to the mirror image ever gave back
     }
     if (std::isnan(solved_cost)) {
       Vec2 unmoved = g.solved;
