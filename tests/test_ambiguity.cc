@@ -50,8 +50,10 @@ void expect_undecidable_sides_ambiguous(const Simulation& simulation, const Surv
   for (const TransponderResult& row : survey.transponders) {
     const TruePosition& t = truth.at(row.id);
     if (row.status == TransponderStatus::kOk || row.status == TransponderStatus::kPoor) {
-      EXPECT_LE(std::hypot(row.x_m - t.x_m, row.y_m - t.y_m), tolerance)
-          << "transponder " << row.id << " is " << to_string(row.status) << " on the wrong side";
+      const double error = std::hypot(row.x_m - t.x_m, row.y_m - t.y_m);
+      std::printf("  %s %d: %.3f m from the truth\n", to_string(row.status), row.id, error);
+      EXPECT_LE(error, tolerance) << "transponder " << row.id << " is " << to_string(row.status)
+                                  << " on the wrong side";
     }
     if (row.status == TransponderStatus::kAmbiguous) {
       ++ambiguous;

@@ -737,6 +737,9 @@ RigidFit fit_to_known(const Model& model, const std::vector<char>& placed,
   std::vector<double> b;
   std::vector<Eigen::RowVector4d> rows;
   for (std::size_t t = 0; t < starts.size(); ++t) {
+    // A transponder the start did not locate has no start value to fit
+    // (a short drive with priors on transponders it barely ranges: their
+    // zeros turned the fit and left the path 77 m off).
     if (placed[t] == 0) {
       continue;
     }
@@ -1152,7 +1155,9 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
         values.transponder[t] = Vec2::Zero();
         continue;
       }
-      start_mirror[t] = mirror_in_start(points[t], ranges[t], dz, values.transponder[t]);
+      if (model.fixed[t][0] || model.fixed[t][1]) {
+        start_mirror[t] = mirror_in_start(points[t], ranges[t], dz, values.transponder[t]);
+      }
     }
     model.obs.erase(std::remove_if(model.obs.begin(), model.obs.end(),
                                    [&](const RangeObs& o) { return placed[o.transponder] == 0; }),
@@ -1193,9 +1198,6 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     // chosen by the misfit of the rigid motion.
     std::vector<int> open_sides;
     for (int t = 0; t < num_t; ++t) {
-      // A transponder the start did not locate has no start value to fit
-      // (a short drive with priors on transponders it barely ranges: their
-      // zeros turned the fit and left the path 77 m off).
       if (placed[t] != 0 && (model.fixed[t][0] || model.fixed[t][1]) &&
           start_mirror[t].allFinite() && open_sides.size() < kMaxOpenSidesInFrameFit) {
         open_sides.push_back(t);
