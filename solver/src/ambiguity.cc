@@ -124,8 +124,8 @@ MirrorTest test_mirror_with_anchors(const std::vector<Anchor>& anchors, const Ve
 // Where a joint refinement from the mirror image found it alike, the mirror
 // had cost at most 502 sigma0^2 per range more with the drive held
 // (per-cycle straight seed 1; docs/solver.md has the figures). Twenty times
-// that is decided without one: each such refinement seen (priors, loop,
-// figure eight) fell back to the solution or stayed 20-93 per range worse.
+// that is decided without one: each such refinement seen (priors, loop, seed
+// site, figure eight) fell back to the solution or stayed 20-93 per range worse.
 constexpr double kMirrorHeldDecided = 10000.0;
 
 // Alike: statistically indistinguishable, or worse by less than one range
