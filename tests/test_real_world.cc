@@ -362,5 +362,50 @@ TEST(WrongKnownCoordinate, JustBeyondTheLimitIsNamed) {
   }
 }
 
+// With the range scale estimated the seed site's four known values fix the
+// frame and the scale and nothing is left to check them with: a wrong one
+// would scale the survey unseen (seed 5 with 18's y 1 m low converged so,
+// 14 transponders ok up to 5.3 m off). The summary says so. One more known
+// value, from the truth, gives the ranges something to check them with, and
+// the note goes.
+TEST(UncheckedKnownCoordinates, AScaleFixedByTheKnownValuesAloneIsSaid) {
+  SimulationOptions options;
+  options.kind = SiteKind::kSeed;
+  options.seed = 1;
+  ASSERT_TRUE(apply_effects("real", &options));
+  Simulation simulation = simulate(options);
+  ASSERT_TRUE(simulation.site.range_scale);
+  const Survey bare = solve(simulation.drive, simulation.site, SolveOptions{});
+  std::printf("[four known values] %s\n", bare.summary.one_line().c_str());
+  ASSERT_EQ(bare.summary.termination, TerminationType::kConvergence) << bare.summary.one_line();
+  EXPECT_NE(bare.summary.calibration.find("known coordinates not checked: the range scale needs "
+                                          "the known"),
+            std::string::npos)
+      << bare.summary.calibration;
+  EXPECT_NE(bare.summary.one_line().find("known coordinates not checked"), std::string::npos);
+
+  // A fifth known value: the y of a transponder without one, as surveyed.
+  TransponderSpec* extra = nullptr;
+  for (const TruePosition& t : simulation.truth) {
+    const int id = static_cast<int>(t.key);
+    if (simulation.site.find(id) == nullptr) {
+      TransponderSpec spec;
+      spec.id = id;
+      spec.y_m = t.y_m;
+      simulation.site.transponders.push_back(spec);
+      extra = &simulation.site.transponders.back();
+      break;
+    }
+  }
+  ASSERT_NE(extra, nullptr);
+  const Survey checked = solve(simulation.drive, simulation.site, SolveOptions{});
+  std::printf("[five known values, %d's y added] %s\n", extra->id,
+              checked.summary.one_line().c_str());
+  ASSERT_EQ(checked.summary.termination, TerminationType::kConvergence)
+      << checked.summary.one_line();
+  EXPECT_EQ(checked.summary.calibration.find("not checked"), std::string::npos)
+      << checked.summary.calibration;
+}
+
 }  // namespace
 }  // namespace lprcal

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <string>
 #include <utility>
 
@@ -331,6 +332,39 @@ void apply_step(const Problem& raw, const Layout& layout, const Linearized& syst
 }
 
 }  // namespace
+
+double freed_known_coordinate_sigma(const Problem& raw, const Site& site,
+                                    const std::vector<char>& allowed, const State& state,
+                                    const RangeCalibration& calibration, int t, int axis) {
+  Problem freed = raw;
+  freed.fixed[t][axis] = false;
+  std::vector<char> used_by(freed.num_transponders(), 0);
+  std::vector<char> used_by_drive(freed.num_drives(), 0);
+  for (int k = 0; k < freed.num_cycles(); ++k) {
+    for (int o = freed.cycle_begin[k]; o < freed.cycle_begin[k + 1]; ++o) {
+      if (used(freed, state, allowed, o, k)) {
+        used_by[freed.obs[o].transponder] = 1;
+        used_by_drive[freed.drive_of_cycle(k)] = 1;
+      }
+    }
+  }
+  const Layout layout = make_layout(freed, site, state, used_by, used_by_drive);
+  const int index = layout.coordinate[2 * t + axis];
+  Linearized system;
+  if (index < 0 || !linearize(freed, layout, state, calibration, allowed,
+                              RobustLoss{Loss::kNone, 1.0}, 0.0, &system)) {
+    return std::numeric_limits<double>::infinity();
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(system.reduced);
+  const double largest = eigen.eigenvalues().maxCoeff();
+  const double smallest = eigen.eigenvalues().minCoeff();
+  if (!(smallest > 1e-12 * largest)) {
+    return std::numeric_limits<double>::infinity();
+  }
+  const Eigen::VectorXd row = eigen.eigenvectors().row(index).transpose();
+  const double variance = row.cwiseProduct(eigen.eigenvalues().cwiseInverse()).dot(row);
+  return site.range_sigma_m * std::sqrt(std::max(variance, 0.0));
+}
 
 RangeCalibrationEstimate estimate_range_calibration(const Problem& raw, const Site& site,
                                                     const std::vector<char>& allowed,

@@ -783,6 +783,54 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
                    std::string("transponder.") + axis_name + "_m", message);
 }
 
+// With the range scale estimated, the known values fix the frame and the
+// scale together. Where one of them is needed to fix the scale, the ranges
+// cannot check it: a wrong value scales the whole survey, every range still
+// fits, and the known-coordinate check (calibration held) sees nothing. Seed
+// site seed 5 with every effect and transponder 18's known y 1 m low
+// converged so with the scale at 0.9804 and 14 transponders `ok` up to 5.3 m
+// off (found on branch 9b). Every simulated site with a scale is like that
+// (four known values: the frame and the scale, nothing to spare), so this is
+// said, not refused: the survey is right where the known values are. Returns
+// the note naming the first known value the ranges, with it freed and the
+// calibration estimated, place worse than a third of the known-coordinate
+// check's limit; "" where every one would be checked.
+std::string unchecked_known_coordinates(const Problem& raw, const Site& site,
+                                        const std::vector<char>& allowed, const State& state,
+                                        const internal::RangeCalibration& calibration) {
+  const double limit = std::max(site.tolerance_m, 10.0 * site.range_sigma_m);
+  for (int t = 0; t < raw.num_transponders(); ++t) {
+    if (state.transponder_active[t] == 0) {
+      continue;
+    }
+    for (int axis = 0; axis < 2; ++axis) {
+      if (!raw.fixed[t][axis] || raw.has_prior(t, axis)) {
+        continue;
+      }
+      const double sigma =
+          internal::freed_known_coordinate_sigma(raw, site, allowed, state, calibration, t, axis);
+      if (sigma <= limit / 3.0) {
+        continue;
+      }
+      char placed[80];
+      if (std::isfinite(sigma)) {
+        std::snprintf(placed, sizeof placed, "to +-%.3f m only", sigma);
+      } else {
+        std::snprintf(placed, sizeof placed, "not at all");
+      }
+      char note[320];
+      std::snprintf(note, sizeof note,
+                    "known coordinates not checked: the range scale needs the known %s of "
+                    "transponder %d (freed, the ranges place it %s), so a wrong known value "
+                    "would scale the survey unseen; one more known coordinate lets the ranges "
+                    "check them",
+                    axis == 0 ? "x" : "y", raw.transponder_ids[t], placed);
+      return note;
+    }
+  }
+  return "";
+}
+
 bool has_state(const Problem& problem, const Attempt& attempt) {
   return attempt.state.position_active.size() == problem.cycle_ids.size() &&
          std::any_of(attempt.state.position_active.begin(), attempt.state.position_active.end(),
@@ -865,6 +913,8 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
   // and the calibration is refined jointly once more from its result.
   std::vector<RangeCalibrationResult> calibration_results;
   std::vector<Mat2> joint_covariance;
+  std::string
+      unchecked_note;  // the known values the scale needs, where the ranges cannot check them
   if (second_pass && has_state(problem, chosen)) {
     const internal::RobustLoss loss{options.loss, options.loss_scale_sigmas * site.range_sigma_m};
     Problem measured = internal::build_problem(drive, site);
@@ -975,6 +1025,10 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
       estimate = internal::estimate_range_calibration(raw, site, chosen.allowed, loss,
                                                       &chosen.state, &calibration);
       refuse_if_unobservable();
+      if (site.range_scale) {
+        unchecked_note =
+            unchecked_known_coordinates(raw, site, chosen.allowed, chosen.state, calibration);
+      }
       problem = internal::corrected_problem(raw, calibration);
     }
     if (calibrate) {
@@ -1072,6 +1126,9 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
     }
     survey.range_calibration = calibration_results;
     summary.calibration = describe(calibration_results);
+    if (!unchecked_note.empty()) {
+      summary.calibration += "; " + unchecked_note;
+    }
   }
   internal::fill_range_results(problem, drive, chosen.state, chosen.allowed, &survey);
   // Every pass of the residual test counted only what it removed itself; the
