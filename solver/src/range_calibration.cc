@@ -2,6 +2,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -173,6 +174,21 @@ bool used(const Problem& problem, const State& state, const std::vector<char>& a
          state.transponder_active[problem.obs[o].transponder] != 0;
 }
 
+// The transponders and the drives with at least one used range.
+void mark_used(const Problem& raw, const State& state, const std::vector<char>& allowed,
+               std::vector<char>* used_by, std::vector<char>* used_by_drive) {
+  used_by->assign(raw.num_transponders(), 0);
+  used_by_drive->assign(raw.num_drives(), 0);
+  for (int k = 0; k < raw.num_cycles(); ++k) {
+    for (int o = raw.cycle_begin[k]; o < raw.cycle_begin[k + 1]; ++o) {
+      if (used(raw, state, allowed, o, k)) {
+        (*used_by)[raw.obs[o].transponder] = 1;
+        (*used_by_drive)[raw.drive_of_cycle(k)] = 1;
+      }
+    }
+  }
+}
+
 double total_cost(const Problem& raw, const Layout& layout, const State& state,
                   const RangeCalibration& calibration, const std::vector<char>& allowed,
                   const RobustLoss& loss) {
@@ -333,37 +349,42 @@ void apply_step(const Problem& raw, const Layout& layout, const Linearized& syst
 
 }  // namespace
 
-double freed_known_coordinate_sigma(const Problem& raw, const Site& site,
-                                    const std::vector<char>& allowed, const State& state,
-                                    const RangeCalibration& calibration, int t, int axis) {
+std::vector<std::array<double, 2>> freed_known_coordinate_sigmas(
+    const Problem& raw, const Site& site, const std::vector<char>& allowed, const State& state,
+    const RangeCalibration& calibration) {
+  std::vector<std::array<double, 2>> sigmas(
+      raw.num_transponders(),
+      {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN()});
+  std::vector<char> used_by;
+  std::vector<char> used_by_drive;
+  mark_used(raw, state, allowed, &used_by, &used_by_drive);
   Problem freed = raw;
-  freed.fixed[t][axis] = false;
-  std::vector<char> used_by(freed.num_transponders(), 0);
-  std::vector<char> used_by_drive(freed.num_drives(), 0);
-  for (int k = 0; k < freed.num_cycles(); ++k) {
-    for (int o = freed.cycle_begin[k]; o < freed.cycle_begin[k + 1]; ++o) {
-      if (used(freed, state, allowed, o, k)) {
-        used_by[freed.obs[o].transponder] = 1;
-        used_by_drive[freed.drive_of_cycle(k)] = 1;
+  for (int t = 0; t < raw.num_transponders(); ++t) {
+    for (int axis = 0; axis < 2; ++axis) {
+      if (state.transponder_active[t] == 0 || !raw.fixed[t][axis] || raw.has_prior(t, axis)) {
+        continue;
       }
+      freed.fixed[t][axis] = false;
+      const Layout layout = make_layout(freed, site, state, used_by, used_by_drive);
+      freed.fixed[t][axis] = true;
+      const int index = layout.coordinate[2 * t + axis];
+      Linearized system;
+      double sigma = std::numeric_limits<double>::infinity();
+      if (index >= 0 && linearize(freed, layout, state, calibration, allowed,
+                                  RobustLoss{Loss::kNone, 1.0}, 0.0, &system)) {
+        const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(system.reduced);
+        const double largest = eigen.eigenvalues().maxCoeff();
+        const double smallest = eigen.eigenvalues().minCoeff();
+        if (smallest > 1e-12 * largest) {
+          const Eigen::VectorXd row = eigen.eigenvectors().row(index).transpose();
+          const double variance = row.cwiseProduct(eigen.eigenvalues().cwiseInverse()).dot(row);
+          sigma = site.range_sigma_m * std::sqrt(std::max(variance, 0.0));
+        }
+      }
+      sigmas[t][axis] = sigma;
     }
   }
-  const Layout layout = make_layout(freed, site, state, used_by, used_by_drive);
-  const int index = layout.coordinate[2 * t + axis];
-  Linearized system;
-  if (index < 0 || !linearize(freed, layout, state, calibration, allowed,
-                              RobustLoss{Loss::kNone, 1.0}, 0.0, &system)) {
-    return std::numeric_limits<double>::infinity();
-  }
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(system.reduced);
-  const double largest = eigen.eigenvalues().maxCoeff();
-  const double smallest = eigen.eigenvalues().minCoeff();
-  if (!(smallest > 1e-12 * largest)) {
-    return std::numeric_limits<double>::infinity();
-  }
-  const Eigen::VectorXd row = eigen.eigenvectors().row(index).transpose();
-  const double variance = row.cwiseProduct(eigen.eigenvalues().cwiseInverse()).dot(row);
-  return site.range_sigma_m * std::sqrt(std::max(variance, 0.0));
+  return sigmas;
 }
 
 RangeCalibrationEstimate estimate_range_calibration(const Problem& raw, const Site& site,
@@ -371,16 +392,9 @@ RangeCalibrationEstimate estimate_range_calibration(const Problem& raw, const Si
                                                     const RobustLoss& loss, State* state,
                                                     RangeCalibration* calibration) {
   RangeCalibrationEstimate estimate;
-  std::vector<char> used_by(raw.num_transponders(), 0);
-  std::vector<char> used_by_drive(raw.num_drives(), 0);
-  for (int k = 0; k < raw.num_cycles(); ++k) {
-    for (int o = raw.cycle_begin[k]; o < raw.cycle_begin[k + 1]; ++o) {
-      if (used(raw, *state, allowed, o, k)) {
-        used_by[raw.obs[o].transponder] = 1;
-        used_by_drive[raw.drive_of_cycle(k)] = 1;
-      }
-    }
-  }
+  std::vector<char> used_by;
+  std::vector<char> used_by_drive;
+  mark_used(raw, *state, allowed, &used_by, &used_by_drive);
   const Layout layout = make_layout(raw, site, *state, used_by, used_by_drive);
   const int n = layout.size;
 

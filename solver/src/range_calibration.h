@@ -5,6 +5,7 @@
 // transponder coordinates as reduced coordinates (the positions are eliminated per cycle, as in the
 // SchurSolver); the reduced system is dense, of size 2p + (offsets) + (scale).
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -64,16 +65,17 @@ RangeCalibrationEstimate estimate_range_calibration(const Problem& raw, const Si
                                                     const RobustLoss& loss, State* state,
                                                     RangeCalibration* calibration);
 
-// How well the ranges alone would place known coordinate `axis` (0: x, 1: y)
-// of transponder `t`, were it freed, with the calibration of `site` estimated
-// with it: the 1-sigma of that coordinate in metres at the site's range
-// sigma, from the plain least-squares information at `state` and
-// `calibration`; infinite where the information is singular without it.
-// A known value that alone fixes the range scale (the other known values
-// fix only the frame) cannot be checked by the ranges: a wrong one scales
-// the whole survey and every range still fits.
-double freed_known_coordinate_sigma(const Problem& raw, const Site& site,
-                                    const std::vector<char>& allowed, const State& state,
-                                    const RangeCalibration& calibration, int t, int axis);
+// How well the ranges alone would place each known coordinate (index 0: x,
+// 1: y) of each transponder, were it freed, with the calibration of `site`
+// estimated with it: the 1-sigma of that coordinate in metres at the site's
+// range sigma, from the plain least-squares information at `state` and
+// `calibration`; infinite where the information is singular without it, NaN
+// for coordinates that are not known (or are priors). A known value that
+// alone fixes the range scale (the other known values fix only the frame)
+// cannot be checked by the ranges: a wrong one scales the whole survey and
+// every range still fits.
+std::vector<std::array<double, 2>> freed_known_coordinate_sigmas(
+    const Problem& raw, const Site& site, const std::vector<char>& allowed, const State& state,
+    const RangeCalibration& calibration);
 
 }  // namespace lprcal::internal

@@ -4,6 +4,7 @@
 #include "lprcal/solve.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -799,17 +800,12 @@ std::string unchecked_known_coordinates(const Problem& raw, const Site& site,
                                         const std::vector<char>& allowed, const State& state,
                                         const internal::RangeCalibration& calibration) {
   const double limit = std::max(site.tolerance_m, 10.0 * site.range_sigma_m);
+  const std::vector<std::array<double, 2>> sigmas =
+      internal::freed_known_coordinate_sigmas(raw, site, allowed, state, calibration);
   for (int t = 0; t < raw.num_transponders(); ++t) {
-    if (state.transponder_active[t] == 0) {
-      continue;
-    }
     for (int axis = 0; axis < 2; ++axis) {
-      if (!raw.fixed[t][axis] || raw.has_prior(t, axis)) {
-        continue;
-      }
-      const double sigma =
-          internal::freed_known_coordinate_sigma(raw, site, allowed, state, calibration, t, axis);
-      if (sigma <= limit / 3.0) {
+      const double sigma = sigmas[t][axis];
+      if (std::isnan(sigma) || sigma <= limit / 3.0) {
         continue;
       }
       char placed[80];
