@@ -372,13 +372,14 @@ std::vector<std::array<double, 2>> freed_known_coordinate_sigmas(
       double sigma = std::numeric_limits<double>::infinity();
       if (index >= 0 && linearize(freed, layout, state, calibration, allowed,
                                   RobustLoss{Loss::kNone, 1.0}, 0.0, &system)) {
-        const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(system.reduced);
-        const double largest = eigen.eigenvalues().maxCoeff();
-        const double smallest = eigen.eigenvalues().minCoeff();
-        if (smallest > 1e-12 * largest) {
-          const Eigen::VectorXd row = eigen.eigenvectors().row(index).transpose();
-          const double variance = row.cwiseProduct(eigen.eigenvalues().cwiseInverse()).dot(row);
-          sigma = site.range_sigma_m * std::sqrt(std::max(variance, 0.0));
+        // One factorisation and one column of the inverse, not an eigen
+        // decomposition per known value: the reduced system of a port is
+        // 1 200 unknowns. A pivot below 1e-12 of the largest is singular.
+        const Eigen::LDLT<Eigen::MatrixXd> ldlt(system.reduced);
+        const Eigen::VectorXd pivots = ldlt.vectorD();
+        if (ldlt.info() == Eigen::Success && pivots.minCoeff() > 1e-12 * pivots.maxCoeff()) {
+          const Eigen::VectorXd column = ldlt.solve(Eigen::VectorXd::Unit(layout.size, index));
+          sigma = site.range_sigma_m * std::sqrt(std::max(column(index), 0.0));
         }
       }
       sigmas[t][axis] = sigma;
