@@ -204,14 +204,36 @@ TEST_P(ContinuousStraightTrack, UndecidableSidesAreAmbiguousNeverOk) {
 }
 
 // Seed 3 with odometry is left out: its start, the dead-reckoned path with
-// 1 mrad of heading noise per step, leads the solve into a kinked path that
-// puts three transponders metres off and ok (docs/solver.md, "Limits known
-// today"); with 0.3 mrad it passes.
+// 1 mrad of heading noise per step, leads the solve into a kinked path
+// (docs/solver.md, "Limits known today"); with 0.3 mrad it passes. It has a
+// test of its own below.
 INSTANTIATE_TEST_SUITE_P(
     Seeds, ContinuousStraightTrack,
     ::testing::Values(ContinuousStraightCase{1, true}, ContinuousStraightCase{2, true},
                       ContinuousStraightCase{4, true}, ContinuousStraightCase{5, true},
                       ContinuousStraightCase{1, false}, ContinuousStraightCase{2, false}));
+
+// The kinked path of seed 3 with odometry put three transponders ok 15-20 m
+// off; the transponders around the kink lose a quarter and more of their
+// ranges in the residual test (7: 48 %), which right surveys never do (at
+// most 14 %). Refused, naming the worst; no row ok.
+TEST(ContinuousStraightTrackKinked, AKinkedPathIsRefusedNeverOk) {
+  SimulationOptions options;
+  options.kind = SiteKind::kStraight;
+  options.seed = 3;
+  const Simulation simulation = simulate(options);
+  const Odometry odometry = odometry_of(simulation, options.seed);
+  const Survey survey = solve(simulation.drive, simulation.site, &odometry, SolveOptions{});
+  std::printf("[continuous straight 3, odometry] %s\n", survey.summary.one_line().c_str());
+  EXPECT_FALSE(survey.summary.usable()) << survey.summary.one_line();
+  EXPECT_NE(survey.summary.message.find("of its ranges in the residual test (limit 25 %)"),
+            std::string::npos)
+      << survey.summary.message;
+  for (const TransponderResult& row : survey.transponders) {
+    EXPECT_NE(row.status, TransponderStatus::kOk) << "transponder " << row.id;
+    EXPECT_NE(row.status, TransponderStatus::kPoor) << "transponder " << row.id;
+  }
+}
 
 struct ContinuousCurvedCase {
   SiteKind kind;

@@ -1350,6 +1350,41 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
       ++rejected_count[o.transponder];
     }
   }
+  // Multipath takes a few per cent of a transponder's ranges; one that lost a
+  // quarter of them in the residual test sits where its ranges do not put it,
+  // or the path is wrong around it (the per-cycle solve places such a
+  // transponder afresh, kMisplacedShare there). Straight seed 3 with odometry:
+  // the path kinked by metres, transponder 7 lost 48 % and the known 4 35 %,
+  // three transponders ok 15-20 m off; the right straight surveys with odometry
+  // (seeds 1, 2) lost at most 14 % of any transponder's ranges.
+  std::string refusal;
+  {
+    constexpr double kMisplacedShare = 0.25;
+    constexpr int kMinRanges = 20;  // fewer say little about a share
+    double worst_share = 0.0;
+    int worst = -1;
+    std::vector<int> outliers(num_t, 0);
+    for (const RangeObs& o : model.obs) {
+      outliers[o.transponder] += o.allowed ? 0 : 1;
+    }
+    for (int t = 0; t < num_t; ++t) {
+      const int ranges = used_count[t] + outliers[t];
+      const double share = ranges >= kMinRanges ? static_cast<double>(outliers[t]) / ranges : 0.0;
+      if (share > worst_share) {
+        worst_share = share;
+        worst = t;
+      }
+    }
+    if (worst >= 0 && worst_share > kMisplacedShare) {
+      char detail[240];
+      std::snprintf(detail, sizeof detail,
+                    "transponder %d lost %.0f %% of its ranges in the residual test (limit "
+                    "%.0f %%): it or the path around it is misplaced; not a consistent survey "
+                    "of this drive",
+                    model.ids[worst], 100.0 * worst_share, 100.0 * kMisplacedShare);
+      refusal = detail;
+    }
+  }
   for (std::size_t i = 0; i < drive.ranges.size(); ++i) {
     if (use[i] == RangeUse::kUnitError) {
       ++rejected_count[dense[drive.ranges[i].transponder]];
@@ -1395,7 +1430,7 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     } else if (model.known_fully[t] != 0) {
       row.status = TransponderStatus::kKnown;
       row.sigma_x_m = row.sigma_y_m = row.cov_xy_m2 = row.error_radius95_m = 0.0;
-    } else if (covariance_ok) {
+    } else if (covariance_ok && refusal.empty()) {
       const int cx = layout.transponder_column[t][0];
       const int cy = layout.transponder_column[t][1];
       Mat2 c;
@@ -1477,6 +1512,10 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
 
   summary.termination = covariance_ok ? lm.termination : TerminationType::kFailure;
   summary.message = covariance_ok ? lm.message : "the normal matrix is singular";
+  if (covariance_ok && !refusal.empty() && summary.termination == TerminationType::kConvergence) {
+    summary.termination = TerminationType::kNoConvergence;
+    summary.message = refusal;
+  }
   summary.objective = "range, continuous time";
   summary.linear_solver = "eigen sparse LDLT";
   summary.iterations = lm.iterations;
