@@ -1363,13 +1363,12 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     constexpr int kMinRanges = 20;  // fewer say little about a share
     double worst_share = 0.0;
     int worst = -1;
-    std::vector<int> outliers(num_t, 0);
-    for (const RangeObs& o : model.obs) {
-      outliers[o.transponder] += o.allowed ? 0 : 1;
-    }
+    // rejected_count holds the residual test's outliers only until the unit's
+    // own rejections are added below.
     for (int t = 0; t < num_t; ++t) {
-      const int ranges = used_count[t] + outliers[t];
-      const double share = ranges >= kMinRanges ? static_cast<double>(outliers[t]) / ranges : 0.0;
+      const int ranges = used_count[t] + rejected_count[t];
+      const double share =
+          ranges >= kMinRanges ? static_cast<double>(rejected_count[t]) / ranges : 0.0;
       if (share > worst_share) {
         worst_share = share;
         worst = t;

@@ -909,8 +909,8 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
   // and the calibration is refined jointly once more from its result.
   std::vector<RangeCalibrationResult> calibration_results;
   std::vector<Mat2> joint_covariance;
-  std::string
-      unchecked_note;  // the known values the scale needs, where the ranges cannot check them
+  // The known values the scale needs, where the ranges cannot check them.
+  std::string unchecked_note;
   if (second_pass && has_state(problem, chosen)) {
     const internal::RobustLoss loss{options.loss, options.loss_scale_sigmas * site.range_sigma_m};
     Problem measured = internal::build_problem(drive, site);
