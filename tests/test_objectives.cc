@@ -322,6 +322,14 @@ TEST(RangeObjectiveTest, GradientMatchesFiniteDifferencesForEveryLoss) {
                          numeric_gradient(objective, l.state, l.active, xs, kStep), xs, 1e-6,
                          loss == Loss::kHuber ? near_kink : std::vector<char>{});
   }
+  // The one-sided Cauchy (its cost through RhoSum's two products, its weights per side).
+  RobustLoss one_sided{Loss::kCauchy, kScale};
+  one_sided.shorter_scale = 4.0 * kScale;
+  const RangeObjective objective(problem, one_sided);
+  BlockSystem system;
+  objective.linearize(l.state, l.active, &system);
+  expect_gradient_near(gradient_vector(system, xs),
+                       numeric_gradient(objective, l.state, l.active, xs, kStep), xs, 1e-6, {});
 }
 
 TEST(RangeObjectiveTest, GaussNewtonIsTheExactHessianAtZeroResidual) {
@@ -358,6 +366,56 @@ TEST(RangeObjectiveTest, LossWeightIsTheDerivativeOfRho) {
   EXPECT_NEAR(huber.rho(0.01 * (1.0 - 1e-12)), huber.rho(0.01 * (1.0 + 1e-12)), 1e-12);
   // Cauchy: c^2 log(1 + s / c^2).
   EXPECT_NEAR(RobustLoss({Loss::kCauchy, 0.1}).rho(0.01), 0.01 * std::log(2.0), 1e-15);
+}
+
+// Residuals are predicted - measured: a reflected range, measured longer than
+// predicted, is negative and gets the loss at its scale; a range measured
+// shorter gets the wide scale, so it pulls harder than a long one as far off.
+TEST(RobustLossTest, OneSidedLossIsWideWhereTheMeasuredRangeIsShorter) {
+  for (Loss loss : {Loss::kCauchy, Loss::kHuber}) {
+    SCOPED_TRACE(to_string(loss));
+    RobustLoss one_sided{loss, 0.1};
+    one_sided.shorter_scale = 0.4;
+    const RobustLoss longer{loss, 0.1};
+    const RobustLoss shorter{loss, 0.4};
+    for (double e : {1e-3, 0.05, 0.1, 0.3, 2.0}) {
+      EXPECT_EQ(one_sided.residual_rho(-e), longer.rho(e * e)) << "e = " << e;
+      EXPECT_EQ(one_sided.residual_rho(e), shorter.rho(e * e)) << "e = " << e;
+      EXPECT_EQ(one_sided.residual_weight(-e), longer.weight(e * e)) << "e = " << e;
+      EXPECT_EQ(one_sided.residual_weight(e), shorter.weight(e * e)) << "e = " << e;
+      EXPECT_GE(one_sided.residual_rho(e), one_sided.residual_rho(-e)) << "e = " << e;
+    }
+    EXPECT_GT(one_sided.residual_rho(0.3), 1.5 * one_sided.residual_rho(-0.3));
+    // The weight is d(rho / 2)/de / e on either side: the IRLS Hessian matches the cost.
+    for (double e : {-2.0, -0.3, -0.05, 0.05, 0.3, 2.0}) {
+      const double h = 1e-6;
+      const double derivative =
+          (one_sided.residual_rho(e + h) - one_sided.residual_rho(e - h)) / (2.0 * h);
+      EXPECT_NEAR(one_sided.residual_weight(e), 0.5 * derivative / e, 1e-6) << "e = " << e;
+    }
+    // Smooth across zero: both sides start as e^2.
+    EXPECT_EQ(one_sided.residual_rho(0.0), 0.0);
+    EXPECT_EQ(one_sided.residual_weight(0.0), 1.0);
+    EXPECT_NEAR(one_sided.residual_rho(1e-3), one_sided.residual_rho(-1e-3), 1e-9);
+  }
+  // A symmetric loss is one-sided in nothing: the same scale on both sides.
+  const RobustLoss symmetric{Loss::kCauchy, 0.1};
+  EXPECT_FALSE(symmetric.one_sided());
+  EXPECT_EQ(symmetric.residual_rho(0.3), symmetric.residual_rho(-0.3));
+}
+
+// The one-sided Cauchy's sum keeps each side's own product: the cost over
+// mixed residuals is the sum of each residual's rho.
+TEST(RobustLossTest, OneSidedSumIsTheSumOfEachResidualsRho) {
+  RobustLoss one_sided{Loss::kCauchy, 0.1};
+  one_sided.shorter_scale = 0.4;
+  RhoSum sum(one_sided);
+  double expected = 0.0;
+  for (double e : {-3.0, -0.2, -0.01, 0.0, 0.02, 0.15, 1.0, 50.0}) {
+    sum.add_residual(e);
+    expected += one_sided.residual_rho(e);
+  }
+  EXPECT_NEAR(sum.total(), expected, 1e-12 * expected);
 }
 
 double max_error(const Problem& problem, const State& state, const State& truth) {

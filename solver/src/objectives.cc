@@ -30,6 +30,14 @@ double RobustLoss::weight(double s) const {
   return 1.0;
 }
 
+double RobustLoss::residual_rho(double e) const {
+  return e > 0.0 ? shorter_side().rho(e * e) : rho(e * e);
+}
+
+double RobustLoss::residual_weight(double e) const {
+  return e > 0.0 ? shorter_side().weight(e * e) : weight(e * e);
+}
+
 double RangeObjective::cost(const State& state, const ActiveSet& active) const {
   RhoSum total(loss_);
   for (int k = 0; k < problem_.num_cycles(); ++k) {
@@ -42,7 +50,7 @@ double RangeObjective::cost(const State& state, const ActiveSet& active) const {
       }
       const Observation& obs = problem_.obs[o];
       const double e = predicted_range(problem_, state, obs, k) - obs.range_m;
-      total.add(e * e);
+      total.add_residual(e);
     }
   }
   return 0.5 * (total.total() + prior_cost(problem_, state, active));
@@ -81,7 +89,7 @@ void RangeObjective::linearize(const State& state, const ActiveSet& active,
       const double dz = problem_.height_difference[obs.transponder];
       const double range = std::sqrt(d.squaredNorm() + dz * dz);
       const double e = range - obs.range_m;
-      const double w = loss_.weight(e * e);
+      const double w = loss_.residual_weight(e);
       // de/dT = d / range = -de/dB
       const Vec2 u = d / std::max(range, 1e-9);
       const Mat2 uu = w * u * u.transpose();

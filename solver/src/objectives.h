@@ -14,9 +14,28 @@ namespace lprcal::internal {
 struct RobustLoss {
   Loss type = Loss::kCauchy;
   double scale = 0.1;  // metres
+  // Where positive, the scale of the residuals whose measured range is shorter
+  // than predicted (e = predicted - measured > 0), `scale` staying that of the
+  // longer ones. Multipath only lengthens a range: a symmetric loss lets a
+  // cycle's position settle where a reflected range fits and its clean
+  // neighbours are left too short, which a wide scale on that side resists
+  // while still bounding the rare gross error. The sides agree at e = 0 up to
+  // the third derivative (rho = e^2 - e^4 / (2 c^2) + ...), so the objective
+  // stays smooth and the IRLS weight continuous. Not unbiased: on Gaussian
+  // noise alone its minimum lies 0.067 sigma short of the mean (c = 3 sigma,
+  // the shorter side 4c), see docs/solver.md for where it is used.
+  double shorter_scale = 0.0;  // metres
 
   double rho(double s) const;
   double weight(double s) const;  // rho'(s): the IRLS weight
+  // The same of one residual e = predicted - measured, with its side's scale.
+  double residual_rho(double e) const;
+  double residual_weight(double e) const;
+  bool one_sided() const { return shorter_scale > 0.0 && shorter_scale != scale; }
+  // The loss of the residuals whose measured range is shorter than predicted.
+  RobustLoss shorter_side() const {
+    return one_sided() ? RobustLoss{type, shorter_scale, 0.0} : RobustLoss{type, scale, 0.0};
+  }
 };
 
 // Sum of rho(s) over many residuals. For the Cauchy loss, sum c^2 log1p(s / c^2)
@@ -27,32 +46,56 @@ struct RobustLoss {
 class RhoSum {
  public:
   explicit RhoSum(const RobustLoss& loss)
-      : loss_(loss), inverse_c2_(1.0 / (loss.scale * loss.scale)) {}
+      : loss_(loss),
+        longer_(1.0 / (loss.scale * loss.scale)),
+        shorter_(loss.one_sided() ? 1.0 / (loss.shorter_scale * loss.shorter_scale)
+                                  : longer_.inverse_c2) {}
+  // s = e^2 of a residual on the side of `scale`.
   void add(double s) {
     if (loss_.type != Loss::kCauchy) {
       other_ += loss_.rho(s);
       return;
     }
-    const double factor = 1.0 + s * inverse_c2_;
-    if (!(factor < 1e100)) {  // huge, infinite or NaN: straight into the logarithm
-      log_sum_ += std::log(factor);
+    longer_.add(s);
+  }
+  // A residual e = predicted - measured, on its side's scale.
+  void add_residual(double e) {
+    if (loss_.type != Loss::kCauchy) {
+      other_ += loss_.residual_rho(e);
       return;
     }
-    product_ *= factor;
-    if (product_ > 1e150) {
-      log_sum_ += std::log(product_);
-      product_ = 1.0;
-    }
+    (e > 0.0 && loss_.one_sided() ? shorter_ : longer_).add(e * e);
   }
   double total() const {
-    return loss_.type == Loss::kCauchy ? (log_sum_ + std::log(product_)) / inverse_c2_ : other_;
+    return loss_.type == Loss::kCauchy ? longer_.total() + shorter_.total() : other_;
   }
 
  private:
+  // c^2 log prod (1 + s / c^2) of one scale.
+  struct Product {
+    explicit Product(double inverse_c2_value) : inverse_c2(inverse_c2_value) {}
+    void add(double s) {
+      const double factor = 1.0 + s * inverse_c2;
+      if (!(factor < 1e100)) {  // huge, infinite or NaN: straight into the logarithm
+        log_sum += std::log(factor);
+        return;
+      }
+      product *= factor;
+      if (product > 1e150) {
+        log_sum += std::log(product);
+        product = 1.0;
+      }
+    }
+    double total() const { return (log_sum + std::log(product)) / inverse_c2; }
+
+    double inverse_c2;
+    double product = 1.0;
+    double log_sum = 0.0;
+  };
+
   RobustLoss loss_;
-  double inverse_c2_;
-  double product_ = 1.0;
-  double log_sum_ = 0.0;
+  Product longer_;
+  Product shorter_;
   double other_ = 0.0;
 };
 
