@@ -30,14 +30,6 @@ double RobustLoss::weight(double s) const {
   return 1.0;
 }
 
-double RobustLoss::residual_rho(double e) const {
-  return e > 0.0 ? shorter_side().rho(e * e) : rho(e * e);
-}
-
-double RobustLoss::residual_weight(double e) const {
-  return e > 0.0 ? shorter_side().weight(e * e) : weight(e * e);
-}
-
 double RangeObjective::cost(const State& state, const ActiveSet& active) const {
   RhoSum total(loss_);
   for (int k = 0; k < problem_.num_cycles(); ++k) {

@@ -29,8 +29,12 @@ struct RobustLoss {
   double rho(double s) const;
   double weight(double s) const;  // rho'(s): the IRLS weight
   // The same of one residual e = predicted - measured, with its side's scale.
-  double residual_rho(double e) const;
-  double residual_weight(double e) const;
+  double residual_rho(double e) const {
+    return e > 0.0 && one_sided() ? shorter_side().rho(e * e) : rho(e * e);
+  }
+  double residual_weight(double e) const {
+    return e > 0.0 && one_sided() ? shorter_side().weight(e * e) : weight(e * e);
+  }
   bool one_sided() const { return shorter_scale > 0.0 && shorter_scale != scale; }
   // The loss of the residuals whose measured range is shorter than predicted.
   RobustLoss shorter_side() const {
@@ -49,7 +53,8 @@ class RhoSum {
       : loss_(loss),
         longer_(1.0 / (loss.scale * loss.scale)),
         shorter_(loss.one_sided() ? 1.0 / (loss.shorter_scale * loss.shorter_scale)
-                                  : longer_.inverse_c2) {}
+                                  : longer_.inverse_c2),
+        one_sided_(loss.one_sided()) {}
   // s = e^2 of a residual on the side of `scale`.
   void add(double s) {
     if (loss_.type != Loss::kCauchy) {
@@ -64,7 +69,11 @@ class RhoSum {
       other_ += loss_.residual_rho(e);
       return;
     }
-    (e > 0.0 && loss_.one_sided() ? shorter_ : longer_).add(e * e);
+    if (one_sided_ && e > 0.0) {
+      shorter_.add(e * e);
+    } else {
+      longer_.add(e * e);
+    }
   }
   double total() const {
     return loss_.type == Loss::kCauchy ? longer_.total() + shorter_.total() : other_;
@@ -96,6 +105,7 @@ class RhoSum {
   RobustLoss loss_;
   Product longer_;
   Product shorter_;
+  bool one_sided_;
   double other_ = 0.0;
 };
 
