@@ -183,6 +183,8 @@ TEST(ConsistencyEndToEnd, RealWorldSeedSiteSeedFiveIsRightOrRefused) {
   // 191 ranges 0.6-0.94 m long. Refused by the residuals' structure (20.2
   // standard errors) since the polled ranges move along a reconstruction
   // refused for its unexplained cycles too; named on that refusal before.
+  // Since the screening's loss is one-sided (solve.cc) it converges right
+  // (RealWorldSeedFive in tests/test_real_world.cc).
   if (survey.summary.termination != TerminationType::kConvergence) {
     EXPECT_NE(survey.summary.message.find("transponder 18 fits the reconstruction"),
               std::string::npos)

@@ -103,10 +103,10 @@ INSTANTIATE_TEST_SUITE_P(Seed, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kSeed),
                                             ::testing::Values(1, 2, 3, 4)),
                          case_name);
-// hall 2, 3: 1.32x and 1.86x the bound (hall 3 max 4.0 cm), where the
+// hall 2, 3: 1.33x and 1.82x the bound (hall 3 max 4.0 cm), where the
 // clean-range oracle itself is 1.28x and 1.71x (CleanRangeOracleTest holds
-// the solve to it); seed 5: refused, a wrong scale from a reflected known
-// transponder (named).
+// the solve to it); seed 5: 0.56x, max 3.17 cm where the oracle's is 3.30 cm
+// (RealWorldSeedFive below).
 INSTANTIATE_TEST_SUITE_P(DISABLED_HallSeedShort, RealWorldTest,
                          ::testing::Values(Case{SiteKind::kHall, 2}, Case{SiteKind::kHall, 3},
                                            Case{SiteKind::kSeed, 5}),
@@ -154,6 +154,37 @@ TEST_P(RealWorldLoopStartTest, ConvergesWithEveryTransponderOkWithinTheTolerance
 }
 
 INSTANTIATE_TEST_SUITE_P(Loop, RealWorldLoopStartTest, ::testing::Values(1, 2, 5));
+
+// Seed site seed 5 with every effect: 80 of the 191 ranges of transponder 18,
+// whose known y is the one value that fixes the scale, are two reflection
+// bursts over its closest pass. With a symmetric loss in the screening the
+// cycles there settled where the reflections fit, the residual test kept
+// them and the scale went to a wrong minimum (0.9934, refused by the
+// residuals' structure); with the one-sided loss (solve.cc) it converges.
+// The 3 cm is out of reach on this draw: the clean-range oracle's
+// max is 3.30 cm.
+TEST(RealWorldSeedFive, AReflectedKnownTransponderNoLongerBendsTheScale) {
+  SimulationOptions options;
+  options.kind = SiteKind::kSeed;
+  options.seed = 5;
+  ASSERT_TRUE(apply_effects("real", &options));
+  const Simulation simulation = simulate(options);
+  const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
+  ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence) << survey.summary.one_line();
+  EXPECT_EQ(testing::rows_neither_ok_nor_known(survey), "");
+  const testing::SurveyErrors errors = testing::survey_errors(survey, simulation);
+  const testing::CramerRaoBound bound = testing::cramer_rao_bound_calibrated(options);
+  const testing::SurveyErrors oracle = testing::clean_range_oracle(options);
+  EXPECT_EQ(errors.missing, 0);
+  EXPECT_LE(errors.rms_m, 1.3 * bound.rms_m)
+      << "rms " << errors.rms_m << " m, Cramer-Rao bound " << bound.rms_m << " m";
+  EXPECT_LE(errors.max_m, 1.1 * oracle.max_m)
+      << "max " << errors.max_m << " m, clean-range estimate " << oracle.max_m << " m";
+  const RangeCalibrationResult* scale = find_result(survey, "range scale");
+  ASSERT_NE(scale, nullptr);
+  EXPECT_LE(std::abs(scale->value - 1.002), 3.0 * scale->sigma)
+      << "scale " << scale->value << " +- " << scale->sigma;
+}
 
 // What the multipath filtering must earn, measured where the bound cannot
 // be: on hall seeds 2 and 3 even the joint least-squares estimate on exactly

@@ -71,12 +71,22 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
+// The shorter side's loss scale in the screening refinements, in multiples of
+// the loss scale (RobustLoss::shorter_scale). Measured on the real-world
+// table (docs/solver.md, "Accuracy with every effect on"): seed site seed 5
+// converges with it, refused without; 3-5 is the range the loss was designed
+// for, 4 the one measured.
+constexpr double kScreenShorterScaleFactor = 4.0;
+
 // Refines with `objective` over the allowed ranges. The screening passes use
-// the robust range objective whatever the user chose; the final pass uses the
-// chosen objective and loss.
+// the robust range objective whatever the user chose, one-sided; the final
+// pass uses the chosen objective and loss, symmetric: the one-sided loss is
+// biased short on the Gaussian core of the noise, and a final estimate
+// without an offset to take that up bends the geometry to it.
 internal::LmResult run_refinement(const Problem& problem, const SolveOptions& options,
                                   Objective objective, Loss loss, const std::vector<char>& allowed,
-                                  double sigma, State* state, std::string* solver_name) {
+                                  double sigma, State* state, std::string* solver_name,
+                                  bool one_sided = false) {
   internal::LmOptions lm;
   lm.max_iterations = options.max_iterations;
   lm.function_tolerance = options.function_tolerance;
@@ -91,8 +101,11 @@ internal::LmResult run_refinement(const Problem& problem, const SolveOptions& op
     const internal::SeedObjective seed_objective(problem, options.seed_gamma);
     return internal::levenberg_marquardt(problem, active, seed_objective, solver, lm, state);
   }
-  const internal::RangeObjective range_objective(
-      problem, internal::RobustLoss{loss, options.loss_scale_sigmas * sigma});
+  internal::RobustLoss robust{loss, options.loss_scale_sigmas * sigma};
+  if (one_sided) {
+    robust.shorter_scale = kScreenShorterScaleFactor * robust.scale;
+  }
+  const internal::RangeObjective range_objective(problem, robust);
   return internal::levenberg_marquardt(problem, active, range_objective, solver, lm, state);
 }
 
@@ -410,9 +423,15 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     SolveOptions screen_options = options;
     screen_options.function_tolerance =
         std::max(options.function_tolerance, kScreenFunctionTolerance);
+    // One-sided (kScreenShorterScaleFactor): what the screening settles on
+    // decides which ranges the residual test rejects, and a position fitted
+    // to a reflection leaves its clean ranges too short. Not over priors, for
+    // the reason the reflection test below gives: a prior held 1 m off was
+    // absorbed (PriorSolve.APriorFarOffTheRangesIsNamed).
+    const bool one_sided_screen = !has_priors(problem);
     auto screen = [&]() {
       return run_refinement(problem, screen_options, Objective::kRange, Loss::kCauchy, allowed,
-                            sigma, &state, &summary.linear_solver);
+                            sigma, &state, &summary.linear_solver, one_sided_screen);
     };
     internal::LmResult lm = screen();
     // A transponder trapped in its mirror image is a local minimum no descent leaves.
