@@ -17,6 +17,7 @@
 #include "lprcal/simulate.h"
 #include "lprcal/solve.h"
 #include "problem.h"
+#include "range_series.h"
 #include "support/test_support.h"
 
 namespace lprcal {
@@ -245,6 +246,32 @@ TEST(RangeSeriesFilter, FlagsMultipathAndHardlyAnyCleanRange) {
   EXPECT_GT(flagged, biased_total / 20);
   EXPECT_LE(flagged_clean, flagged / 10);
   EXPECT_LE(used_biased, biased_total / 100);
+}
+
+// The series are filtered split over the solve's threads: what is flagged and
+// how each polled range is moved must not depend on how many there are.
+TEST(RangeSeriesFilter, TheResultDoesNotDependOnTheThreads) {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 2;
+  ASSERT_TRUE(apply_effects("real", &options));
+  const Simulation simulation = simulate(options);
+  internal::RangeSeriesOptions series_options;
+  series_options.range_sigma_m = simulation.site.range_sigma_m;
+  series_options.threads = 1;
+  const internal::RangeSeries one = internal::filter_range_series(simulation.drive, series_options);
+  ASSERT_TRUE(one.polled_within_cycle);
+  ASSERT_GT(one.multipath_count, 0);
+  ASSERT_GT(one.aligned_count, 0);
+  for (int threads : {2, 3, 0}) {
+    series_options.threads = threads;
+    const internal::RangeSeries split =
+        internal::filter_range_series(simulation.drive, series_options);
+    EXPECT_EQ(split.multipath_count, one.multipath_count) << threads << " threads";
+    EXPECT_EQ(split.aligned_count, one.aligned_count) << threads << " threads";
+    EXPECT_EQ(split.multipath, one.multipath) << threads << " threads";
+    EXPECT_EQ(split.aligned_range_m, one.aligned_range_m) << threads << " threads";
+  }
 }
 
 }  // namespace

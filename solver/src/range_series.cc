@@ -5,6 +5,10 @@
 #include <cmath>
 #include <cstdint>
 #include <map>
+#include <thread>
+#include <unordered_map>
+
+#include "block_system.h"
 
 namespace lprcal::internal {
 
@@ -69,7 +73,11 @@ LocalFit fit_around(const std::vector<Point>& points, const std::vector<double>&
       continue;
     }
     const double u = (points[j].time - t0) / h;
-    const double tricube = std::pow(1.0 - std::pow(std::abs(u), 3.0), 3.0);
+    // By products, not std::pow: this loop runs ten times per range and
+    // reweighting pass, and the two pow calls were most of its cost.
+    const double a = std::abs(u);
+    const double b = 1.0 - a * a * a;
+    const double tricube = b * b * b;
     const double w = tricube * weight[j];
     const Eigen::Vector3d basis(1.0, u, degree == 2 ? u * u : 0.0);
     normal += w * basis * basis.transpose();
@@ -120,16 +128,23 @@ RangeSeries filter_range_series(const Drive& drive, const RangeSeriesOptions& op
     result.aligned_range_m[i] = drive.ranges[i].range_m;
   }
 
-  // The cycle's instant, as build_problem takes it: its first time in drive order.
-  std::map<std::int64_t, double> cycle_time;
+  // The cycle's instant, as build_problem takes it: its first time in drive
+  // order. Looked up once per range here, not in an ordered map per range in
+  // the loop below (two lookups per range of a 200 000-cycle drive).
+  std::unordered_map<std::int64_t, double> first_time;
+  first_time.reserve(n / 4 + 16);
   for (const RangeMeasurement& r : drive.ranges) {
-    auto [it, inserted] = cycle_time.emplace(r.cycle, r.time_s);
+    auto [it, inserted] = first_time.emplace(r.cycle, r.time_s);
     if (!inserted && std::isnan(it->second)) {
       it->second = r.time_s;
     }
   }
+  std::vector<double> cycle_time(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    cycle_time[i] = first_time[drive.ranges[i].cycle];
+  }
 
-  std::map<int, std::vector<Point>> series;
+  std::map<int, std::vector<Point>> by_transponder;
   for (std::size_t i = 0; i < n; ++i) {
     const RangeMeasurement& r = drive.ranges[i];
     if (r.error_code != 0) {
@@ -137,15 +152,30 @@ RangeSeries filter_range_series(const Drive& drive, const RangeSeriesOptions& op
     }
     const double time = drive.has_time && std::isfinite(r.time_s) ? at_file_resolution(r.time_s)
                                                                   : static_cast<double>(r.cycle);
-    series[r.transponder].push_back({time, r.range_m, static_cast<int>(i)});
-    if (drive.has_time && std::isfinite(r.time_s) &&
-        std::abs(r.time_s - cycle_time[r.cycle]) > 1e-6) {
+    by_transponder[r.transponder].push_back({time, r.range_m, static_cast<int>(i)});
+    if (drive.has_time && std::isfinite(r.time_s) && std::abs(r.time_s - cycle_time[i]) > 1e-6) {
       result.polled_within_cycle = true;
     }
   }
+  std::vector<std::vector<Point>*> series;
+  std::vector<long long> first_range;  // of each series, counted over all series
+  long long ranges_in_series = 0;
+  for (auto& [id, points] : by_transponder) {
+    series.push_back(&points);
+    first_range.push_back(ranges_in_series);
+    ranges_in_series += static_cast<long long>(points.size());
+  }
 
   const double sigma = options.range_sigma_m;
-  for (auto& [id, points] : series) {
+  // Each series is filtered on its own and writes only its own ranges'
+  // entries, so the transponders are split over the threads, balanced by their
+  // ranges; the result does not depend on the split.
+  const int threads = options.threads > 0
+                          ? options.threads
+                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  std::vector<int> multipath_count(static_cast<std::size_t>(threads), 0);
+  std::vector<int> aligned_count(multipath_count.size(), 0);
+  auto filter_one = [&](std::vector<Point>& points, int worker) {
     std::stable_sort(points.begin(), points.end(),
                      [](const Point& a, const Point& b) { return a.time < b.time; });
     const std::size_t m = points.size();
@@ -196,20 +226,34 @@ RangeSeries filter_range_series(const Drive& drive, const RangeSeriesOptions& op
       }
       if (above) {
         result.multipath[static_cast<std::size_t>(p.drive_index)] = 1;
-        ++result.multipath_count;
+        ++multipath_count[static_cast<std::size_t>(worker)];
       }
       if (!result.polled_within_cycle || !fit.ok) {
         continue;
       }
       const double dt =
-          at_file_resolution(
-              cycle_time[drive.ranges[static_cast<std::size_t>(p.drive_index)].cycle]) -
-          p.time;
+          at_file_resolution(cycle_time[static_cast<std::size_t>(p.drive_index)]) - p.time;
       if (std::abs(dt) > 1e-6) {
         result.aligned_range_m[static_cast<std::size_t>(p.drive_index)] = p.range + fit.delta(dt);
-        ++result.aligned_count;
+        ++aligned_count[static_cast<std::size_t>(worker)];
       }
     }
+  };
+  WorkerPool pool(static_cast<int>(multipath_count.size()));
+  const long long total = std::max(1LL, ranges_in_series);
+  const int chunks = pool.size();
+  pool.run(chunks, [&](int worker, int begin, int end) {
+    // Chunk c takes the series that start in the c-th share of all ranges.
+    for (std::size_t j = 0; j < series.size(); ++j) {
+      const long long chunk = first_range[j] * chunks / total;
+      if (chunk >= begin && chunk < end) {
+        filter_one(*series[j], worker);
+      }
+    }
+  });
+  for (std::size_t w = 0; w < multipath_count.size(); ++w) {
+    result.multipath_count += multipath_count[w];
+    result.aligned_count += aligned_count[w];
   }
   return result;
 }

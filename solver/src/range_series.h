@@ -17,6 +17,8 @@ struct RangeSeriesOptions {
   double multipath_sigmas = 5.0;
   // Never flag less than this above the curve: the curve itself is uncertain.
   double multipath_min_m = 0.15;
+  // Threads the transponders' series are filtered on; 0: every core.
+  int threads = 1;
 };
 
 struct RangeSeries {

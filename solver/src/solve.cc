@@ -884,6 +884,7 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
   // and ranges polled during a cycle moved along it to the cycle's instant.
   internal::RangeSeriesOptions series_options;
   series_options.range_sigma_m = site.range_sigma_m;
+  series_options.threads = options.threads;
   const internal::RangeSeries series = internal::filter_range_series(drive, series_options);
   Drive aligned = drive;
   for (std::size_t i = 0; i < aligned.ranges.size(); ++i) {
