@@ -683,6 +683,13 @@ bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
 
 // Iterations of the refinement that screens each freed known coordinate.
 constexpr int kKnownScreenIterations = 4;
+// Iterations of the first look at a freed known coordinate. Its one
+// Gauss-Newton step moved the coordinates 43-98 % of the way the converged
+// refinement did (the tests' wrong and right known values, the straight
+// track's the least): one it leaves within a quarter of the limit is cleared
+// without the screen's further iterations, since to be beyond the limit the
+// step would have had to cover less than a quarter of the way.
+constexpr int kKnownFirstLookIterations = 1;
 
 // A wrong known coordinate (a typo, a moved transponder) is held by the
 // solve and absorbed: the geometry bends to it and the residual test throws
@@ -710,11 +717,14 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
   // The question is whether a coordinate moves by more than `limit`, not
   // where a converged second survey puts it: from the solution, a few steps
   // settle that (converged refinements took 9 to 35 iterations each, most of
-  // the whole solve's instructions on the port). A coordinate the short run
-  // leaves unconverged within half the limit is refined on to convergence
-  // from there, so a borderline move is judged as before.
+  // the whole solve's instructions on the port), and one step clears most
+  // coordinates. A coordinate the short run leaves unconverged beyond half
+  // the limit is refined on to convergence from there, so a borderline move
+  // is judged as before.
   SolveOptions screen_options = options;
   screen_options.max_iterations = std::min(options.max_iterations, kKnownScreenIterations);
+  SolveOptions look_options = options;
+  look_options.max_iterations = std::min(options.max_iterations, kKnownFirstLookIterations);
   for (int t = 0; t < problem.num_transponders(); ++t) {
     for (int axis = 0; axis < 2; ++axis) {
       if (!problem.fixed[t][axis] || solved.transponder_active[t] == 0) {
@@ -723,18 +733,29 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
       // A prior is freed with its residual: the ranges alone place the coordinate.
       freed.fixed[t][axis] = false;
       freed.prior_weight[t][axis] = 0.0;
-      State state = solved;
       std::string solver_name;
-      internal::LmResult lm = run_refinement(freed, screen_options, Objective::kRange,
-                                             Loss::kCauchy, allowed, sigma, &state, &solver_name);
-      if (lm.termination == TerminationType::kNoConvergence && state.transponder[t].allFinite() &&
-          std::abs(state.transponder[t](axis) - problem.known[t](axis)) > 0.5 * limit) {
-        lm = run_refinement(freed, options, Objective::kRange, Loss::kCauchy, allowed, sigma,
+      State state = solved;
+      const internal::LmResult look =
+          run_refinement(freed, look_options, Objective::kRange, Loss::kCauchy, allowed, sigma,
+                         &state, &solver_name);
+      const bool cleared =
+          look.termination != TerminationType::kFailure && state.transponder[t].allFinite() &&
+          std::abs(state.transponder[t](axis) - problem.known[t](axis)) <= 0.25 * limit;
+      internal::LmResult lm = look;
+      if (!cleared) {
+        state = solved;
+        lm = run_refinement(freed, screen_options, Objective::kRange, Loss::kCauchy, allowed, sigma,
                             &state, &solver_name);
+        if (lm.termination == TerminationType::kNoConvergence && state.transponder[t].allFinite() &&
+            std::abs(state.transponder[t](axis) - problem.known[t](axis)) > 0.5 * limit) {
+          lm = run_refinement(freed, options, Objective::kRange, Loss::kCauchy, allowed, sigma,
+                              &state, &solver_name);
+        }
       }
       freed.fixed[t][axis] = true;
       freed.prior_weight[t][axis] = problem.prior_weight[t][axis];
-      if (lm.termination == TerminationType::kFailure || !state.transponder[t].allFinite()) {
+      if (cleared || lm.termination == TerminationType::kFailure ||
+          !state.transponder[t].allFinite()) {
         continue;
       }
       const double by = state.transponder[t](axis) - problem.known[t](axis);
