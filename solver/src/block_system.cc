@@ -10,9 +10,11 @@ namespace lprcal::internal {
 void BlockSystem::reset(const Problem& problem) {
   tt.assign(problem.num_transponders(), Mat2::Zero());
   gt.assign(problem.num_transponders(), Vec2::Zero());
-  bb.assign(problem.num_cycles(), Mat2::Zero());
-  gb.assign(problem.num_cycles(), Vec2::Zero());
-  tb.assign(problem.num_obs(), Mat2::Zero());
+  // Sized, not cleared: clearing them was 7 % of the full port's solve (the
+  // observation blocks alone are 39 MB there, cleared at every linearisation).
+  bb.resize(problem.num_cycles());
+  gb.resize(problem.num_cycles());
+  tb.resize(problem.num_obs());
 }
 
 ActiveSet ActiveSet::from_state(const Problem& problem, const State& state,

@@ -25,6 +25,9 @@ struct BlockSystem {
   std::vector<Vec2> gb;  // per cycle: gradient
   std::vector<Mat2> tb;  // per observation: d2/dT_i dB_k
 
+  // Clears the transponder blocks and sizes the others. The blocks of an
+  // active cycle and of a used observation are written by the linearisation
+  // (cleared at the start of each active cycle); no one reads the others.
   void reset(const Problem& problem);
 };
 

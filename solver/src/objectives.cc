@@ -17,19 +17,6 @@ double RobustLoss::rho(double s) const {
   return s;
 }
 
-double RobustLoss::weight(double s) const {
-  const double c2 = scale * scale;
-  switch (type) {
-    case Loss::kCauchy:
-      return 1.0 / (1.0 + s / c2);
-    case Loss::kHuber:
-      return s <= c2 ? 1.0 : scale / std::sqrt(s);
-    case Loss::kNone:
-      return 1.0;
-  }
-  return 1.0;
-}
-
 double RangeObjective::cost(const State& state, const ActiveSet& active) const {
   RhoSum total(loss_);
   for (int k = 0; k < problem_.num_cycles(); ++k) {
@@ -72,6 +59,8 @@ void RangeObjective::linearize(const State& state, const ActiveSet& active,
     if (active.position_active[k] == 0) {
       continue;
     }
+    system->bb[k].setZero();
+    system->gb[k].setZero();
     for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
       if (active.obs_used[o] == 0) {
         continue;
@@ -142,6 +131,8 @@ void SeedObjective::linearize(const State& state, const ActiveSet& active,
     if (active.position_active[k] == 0) {
       continue;
     }
+    system->bb[k].setZero();
+    system->gb[k].setZero();
     for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
       if (active.obs_used[o] == 0) {
         continue;

@@ -16,7 +16,20 @@ struct RobustLoss {
   double scale = 0.1;  // metres
 
   double rho(double s) const;
-  double weight(double s) const;  // rho'(s): the IRLS weight
+  // rho'(s): the IRLS weight. Inline: it is called once per range of every
+  // linearisation (2.4 % of the full port's solve as a call).
+  double weight(double s) const {
+    const double c2 = scale * scale;
+    switch (type) {
+      case Loss::kCauchy:
+        return 1.0 / (1.0 + s / c2);
+      case Loss::kHuber:
+        return s <= c2 ? 1.0 : scale / std::sqrt(s);
+      case Loss::kNone:
+        return 1.0;
+    }
+    return 1.0;
+  }
 };
 
 // Sum of rho(s) over many residuals. For the Cauchy loss, sum c^2 log1p(s / c^2)
