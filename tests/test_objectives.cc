@@ -397,6 +397,34 @@ TEST(RangeObjectiveTest, LevenbergMarquardtConvergesToTruthOnNoiseFreeProblem) {
   }
 }
 
+// With noise the cost stops decreasing at its own rounding. Asked for no
+// tolerance at all, the refinement must still end converged there, not run
+// on until the damping is exhausted (a failure) or the iterations run out.
+TEST(RangeObjectiveTest, LevenbergMarquardtEndsConvergedAtTheCostsRounding) {
+  const TestProblem test =
+      make_problem({.transponders = 6, .cycles = 40, .visible = 4, .noise_m = 0.03, .seed = 57});
+  const Problem& problem = test.problem;
+  State state = perturbed(problem, test.truth, 0.5, /*keep_known=*/true, 58);
+  const ActiveSet active = ActiveSet::from_state(problem, state, {}, /*fix_known=*/true);
+  const RangeObjective objective(problem, RobustLoss{Loss::kCauchy, 0.1});
+  SchurSolver solver(problem, active, LinearSolverType::kDense, 600, 1);
+  LmOptions options;
+  options.function_tolerance = 0.0;
+  options.parameter_tolerance = 0.0;
+  options.gradient_tolerance = 0.0;
+  options.max_iterations = 500;
+  const LmResult result = levenberg_marquardt(problem, active, objective, solver, options, &state);
+  EXPECT_EQ(result.termination, TerminationType::kConvergence) << result.message;
+  EXPECT_EQ(result.message, "function tolerance reached");
+  EXPECT_LT(result.iterations, 100);
+  // Where it stopped is the minimum: the default tolerances from there gain nothing.
+  State again = state;
+  const LmResult polish =
+      levenberg_marquardt(problem, active, objective, solver, LmOptions{}, &again);
+  EXPECT_LE(result.final_cost - polish.final_cost, 1e-12 * result.final_cost);
+  EXPECT_LT(max_error(problem, again, state), 1e-6);
+}
+
 TEST(SeedObjectiveTest, LevenbergMarquardtConvergesToTruthOnNoiseFreeProblem) {
   // Under the seed objective the known coordinates are free and only the quartic penalty ties
   // the frame (two translations and a rotation, along which every range term is constant) to

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace lprcal::internal {
 
@@ -99,6 +100,23 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
   BlockSystem system;
   objective.linearize(*state, active, &system);
   const double initial_gradient = max_abs_gradient(system, active);
+  // A decrease below the rounding of the cost's own sum (up to one epsilon
+  // per term) is not known to be one: the relative tolerance is floored
+  // there. Without the floor the full port's last refinement ran 26
+  // iterations to 1e-12 where from the 12th on each changed the cost by less
+  // than 1e-9 of itself (steps of micrometres), ending by luck.
+  long long terms = 0;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (active.position_active[k] == 0) {
+      continue;
+    }
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      terms += active.obs_used[o] != 0 ? 1 : 0;
+    }
+  }
+  const double function_tolerance =
+      std::max(options.function_tolerance,
+               std::numeric_limits<double>::epsilon() * static_cast<double>(terms));
   double lambda = options.initial_lambda;
   double nu = 2.0;
   std::vector<Vec2> dT;
@@ -152,7 +170,7 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
         lambda = std::max(lambda, 1e-15);
         nu = 2.0;
         stepped = true;
-        if (decrease <= options.function_tolerance * cost) {
+        if (decrease <= function_tolerance * cost) {
           result.termination = TerminationType::kConvergence;
           result.message = "function tolerance reached";
           return result;

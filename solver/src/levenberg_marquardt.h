@@ -13,6 +13,8 @@ namespace lprcal::internal {
 
 struct LmOptions {
   int max_iterations = 200;
+  // Relative decrease of the cost; never below epsilon times the number of
+  // terms, the rounding of the cost itself.
   double function_tolerance = 1e-12;
   double parameter_tolerance = 1e-10;
   double gradient_tolerance = 1e-12;  // max |g| relative to the initial max |g|
