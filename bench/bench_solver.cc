@@ -245,8 +245,6 @@ void BM_RefineFromTruth(benchmark::State& state, SiteKind kind, int threads) {
   const Problem& problem = oracle.problem;
   const State start = perturbed(problem, oracle.truth);
   const ActiveSet active = ActiveSet::from_state(problem, start, {}, /*fix_known=*/true);
-  const internal::RangeObjective objective(problem,
-                                           internal::RobustLoss{Loss::kCauchy, kCauchyScaleM});
   // The tolerances of the solve's final refinement.
   const SolveOptions solve_options;
   internal::LmOptions lm;
@@ -263,6 +261,8 @@ void BM_RefineFromTruth(benchmark::State& state, SiteKind kind, int threads) {
     const auto begin = std::chrono::steady_clock::now();
     internal::SchurSolver solver(problem, active, solve_options.linear_solver,
                                  solve_options.dense_limit, threads);
+    const internal::RangeObjective objective(
+        problem, internal::RobustLoss{Loss::kCauchy, kCauchyScaleM}, solver.workers());
     result = internal::levenberg_marquardt(problem, active, objective, solver, lm, &refined);
     lm_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();
     total_lm_iterations += result.iterations;
@@ -287,12 +287,12 @@ void BM_SchurStep(benchmark::State& state, SiteKind kind, LinearSolverType type)
   const Oracle oracle = make_oracle(simulation);
   const Problem& problem = oracle.problem;
   const ActiveSet active = ActiveSet::from_state(problem, oracle.truth, {}, /*fix_known=*/true);
-  const internal::RangeObjective objective(problem,
-                                           internal::RobustLoss{Loss::kCauchy, kCauchyScaleM});
   const SolveOptions solve_options;
   // Symbolic analysis happens once per refinement, not per step: outside the loop.
   internal::SchurSolver solver(problem, active, type, solve_options.dense_limit,
                                solve_options.threads);
+  const internal::RangeObjective objective(
+      problem, internal::RobustLoss{Loss::kCauchy, kCauchyScaleM}, solver.workers());
   BlockSystem system;
   std::vector<Vec2> dT;
   std::vector<Vec2> dB;
@@ -328,8 +328,6 @@ void BM_CompareCeres(benchmark::State& state, SiteKind kind, std::uint64_t seed,
   const Problem& problem = oracle.problem;
   const State start = perturbed(problem, oracle.truth);
   const ActiveSet active = ActiveSet::from_state(problem, start, {}, /*fix_known=*/true);
-  const internal::RangeObjective objective(problem,
-                                           internal::RobustLoss{Loss::kCauchy, kCauchyScaleM});
   SolveOptions solve_options;
   solve_options.threads = threads;
   internal::LmOptions lm;
@@ -356,6 +354,8 @@ void BM_CompareCeres(benchmark::State& state, SiteKind kind, std::uint64_t seed,
     begin = std::chrono::steady_clock::now();
     internal::SchurSolver solver(problem, active, solve_options.linear_solver,
                                  solve_options.dense_limit, threads);
+    const internal::RangeObjective objective(
+        problem, internal::RobustLoss{Loss::kCauchy, kCauchyScaleM}, solver.workers());
     lm_result =
         internal::levenberg_marquardt(problem, active, objective, solver, lm, &lprcal_refined);
     refine_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - begin).count();

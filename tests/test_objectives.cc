@@ -425,6 +425,60 @@ TEST(RangeObjectiveTest, LevenbergMarquardtEndsConvergedAtTheCostsRounding) {
   EXPECT_LT(max_error(problem, again, state), 1e-6);
 }
 
+// On a long drive the linearisation and the cost are split over the Schur
+// solver's threads: per-thread transponder blocks and cost, summed after. The
+// result must be the serial one (to rounding), with some cycles inactive and
+// some ranges unused, a prior in the sum, and the pool reused.
+TEST(RangeObjectiveTest, ThreadedLinearisationAndCostMatchSerial) {
+  TestProblem test =
+      make_problem({.transponders = 7, .cycles = 300, .visible = 4, .noise_m = 0.02, .seed = 61});
+  Problem& problem = test.problem;
+  problem.fixed[3][1] = true;  // a prior on y of transponder 4
+  problem.prior_weight[3][1] = 1.0 / 0.05;
+  problem.known[3](1) = test.truth.transponder[3].y() + 0.03;
+  State state = perturbed(problem, test.truth, 0.2, /*keep_known=*/true, 62);
+  for (int k = 0; k < problem.num_cycles(); k += 7) {
+    state.position_active[k] = 0;
+  }
+  std::vector<char> allowed(problem.num_obs(), 1);
+  for (int o = 0; o < problem.num_obs(); o += 5) {
+    allowed[o] = 0;
+  }
+  const ActiveSet active = ActiveSet::from_state(problem, state, allowed, /*fix_known=*/true);
+  const RobustLoss loss{Loss::kCauchy, 0.05};
+  const RangeObjective serial(problem, loss);
+  BlockSystem expected;
+  serial.linearize(state, active, &expected);
+  const double expected_cost = serial.cost(state, active);
+  for (int threads : {2, 3}) {
+    SCOPED_TRACE("threads " + std::to_string(threads));
+    WorkerPool pool(threads);
+    const RangeObjective split(problem, loss, &pool);
+    for (int repeat = 0; repeat < 2; ++repeat) {
+      BlockSystem system;
+      split.linearize(state, active, &system);
+      EXPECT_NEAR(split.cost(state, active), expected_cost, 1e-13 * expected_cost);
+      for (int t = 0; t < problem.num_transponders(); ++t) {
+        EXPECT_LT((system.tt[t] - expected.tt[t]).norm(), 1e-12 * expected.tt[t].norm()) << t;
+        EXPECT_LT((system.gt[t] - expected.gt[t]).norm(), 1e-12 * (1.0 + expected.gt[t].norm()))
+            << t;
+      }
+      for (int k = 0; k < problem.num_cycles(); ++k) {
+        if (active.position_active[k] == 0) {
+          continue;
+        }
+        EXPECT_EQ(system.bb[k], expected.bb[k]) << k;
+        EXPECT_EQ(system.gb[k], expected.gb[k]) << k;
+        for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+          if (active.obs_used[o] != 0) {
+            EXPECT_EQ(system.tb[o], expected.tb[o]) << o;
+          }
+        }
+      }
+    }
+  }
+}
+
 TEST(SeedObjectiveTest, LevenbergMarquardtConvergesToTruthOnNoiseFreeProblem) {
   // Under the seed objective the known coordinates are free and only the quartic penalty ties
   // the frame (two translations and a rotation, along which every range term is constant) to

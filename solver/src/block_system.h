@@ -97,6 +97,10 @@ class SchurSolver {
 
   const char* linear_solver_name() const;
 
+  // The threads the per-cycle loops are split over; nullptr where the drive is
+  // too short to pay for them. For the objective's linearisation and cost.
+  WorkerPool* workers() const { return pool_.get(); }
+
  private:
   bool reduce(const BlockSystem& system, double lambda);
 

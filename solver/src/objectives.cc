@@ -17,22 +17,40 @@ double RobustLoss::rho(double s) const {
   return s;
 }
 
+template <typename Body>
+void RangeObjective::for_cycles(const Body& body) const {
+  if (workers_ == nullptr || workers_->size() == 1) {
+    body(0, 0, problem_.num_cycles());
+    return;
+  }
+  workers_->run(problem_.num_cycles(), body);
+}
+
 double RangeObjective::cost(const State& state, const ActiveSet& active) const {
-  RhoSum total(loss_);
-  for (int k = 0; k < problem_.num_cycles(); ++k) {
-    if (active.position_active[k] == 0) {
-      continue;
-    }
-    for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
-      if (active.obs_used[o] == 0) {
+  const int chunks = workers_ != nullptr ? workers_->size() : 1;
+  partial_cost_.assign(static_cast<std::size_t>(chunks), 0.0);
+  for_cycles([&](int worker, int begin, int end) {
+    RhoSum total(loss_);
+    for (int k = begin; k < end; ++k) {
+      if (active.position_active[k] == 0) {
         continue;
       }
-      const Observation& obs = problem_.obs[o];
-      const double e = predicted_range(problem_, state, obs, k) - obs.range_m;
-      total.add(e * e);
+      for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+        if (active.obs_used[o] == 0) {
+          continue;
+        }
+        const Observation& obs = problem_.obs[o];
+        const double e = predicted_range(problem_, state, obs, k) - obs.range_m;
+        total.add(e * e);
+      }
     }
+    partial_cost_[static_cast<std::size_t>(worker)] = total.total();
+  });
+  double total = 0.0;
+  for (double part : partial_cost_) {
+    total += part;
   }
-  return 0.5 * (total.total() + prior_cost(problem_, state, active));
+  return 0.5 * (total + prior_cost(problem_, state, active));
 }
 
 // Priors are Gaussian, not robust: a prior the ranges contradict must pull
@@ -55,33 +73,54 @@ double prior_cost(const Problem& problem, const State& state, const ActiveSet& a
 void RangeObjective::linearize(const State& state, const ActiveSet& active,
                                BlockSystem* system) const {
   system->reset(problem_);
-  for (int k = 0; k < problem_.num_cycles(); ++k) {
-    if (active.position_active[k] == 0) {
-      continue;
+  const int p = problem_.num_transponders();
+  const std::size_t chunks = workers_ != nullptr ? static_cast<std::size_t>(workers_->size()) : 1;
+  partial_tt_.resize(chunks);
+  partial_gt_.resize(chunks);
+  for_cycles([&](int worker, int begin, int end) {
+    // The first worker adds into the system itself, the others into their own blocks.
+    std::vector<Mat2>& tt = worker == 0 ? system->tt : partial_tt_[worker];
+    std::vector<Vec2>& gt = worker == 0 ? system->gt : partial_gt_[worker];
+    if (worker != 0) {
+      tt.assign(p, Mat2::Zero());
+      gt.assign(p, Vec2::Zero());
     }
-    system->bb[k].setZero();
-    system->gb[k].setZero();
-    for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
-      if (active.obs_used[o] == 0) {
+    for (int k = begin; k < end; ++k) {
+      if (active.position_active[k] == 0) {
         continue;
       }
-      const Observation& obs = problem_.obs[o];
-      const Vec2 d = state.transponder[obs.transponder] - state.position[k];
-      const double dz = problem_.height_difference[obs.transponder];
-      const double range = std::sqrt(d.squaredNorm() + dz * dz);
-      const double e = range - obs.range_m;
-      const double w = loss_.weight(e * e);
-      // de/dT = d / range = -de/dB
-      const Vec2 u = d / std::max(range, 1e-9);
-      const Mat2 uu = w * u * u.transpose();
-      system->tt[obs.transponder] += uu;
-      system->bb[k] += uu;
-      system->tb[o] = -uu;
-      system->gt[obs.transponder] += w * e * u;
-      system->gb[k] -= w * e * u;
+      Mat2& bb = system->bb[k];
+      Vec2& gb = system->gb[k];
+      bb.setZero();
+      gb.setZero();
+      for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+        if (active.obs_used[o] == 0) {
+          continue;
+        }
+        const Observation& obs = problem_.obs[o];
+        const Vec2 d = state.transponder[obs.transponder] - state.position[k];
+        const double dz = problem_.height_difference[obs.transponder];
+        const double range = std::sqrt(d.squaredNorm() + dz * dz);
+        const double e = range - obs.range_m;
+        const double w = loss_.weight(e * e);
+        // de/dT = d / range = -de/dB
+        const Vec2 u = d / std::max(range, 1e-9);
+        const Mat2 uu = w * u * u.transpose();
+        tt[obs.transponder] += uu;
+        bb += uu;
+        system->tb[o] = -uu;
+        gt[obs.transponder] += w * e * u;
+        gb -= w * e * u;
+      }
+    }
+  });
+  for (std::size_t w = 1; w < chunks; ++w) {
+    for (int t = 0; t < p; ++t) {
+      system->tt[t] += partial_tt_[w][t];
+      system->gt[t] += partial_gt_[w][t];
     }
   }
-  for (int t = 0; t < problem_.num_transponders(); ++t) {
+  for (int t = 0; t < p; ++t) {
     for (int c = 0; c < 2; ++c) {
       if (problem_.has_prior(t, c) && active.transponder_free[2 * t + c] != 0) {
         const double w2 = problem_.prior_weight[t][c] * problem_.prior_weight[t][c];

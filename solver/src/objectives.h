@@ -83,15 +83,30 @@ double prior_cost(const Problem& problem, const State& state, const ActiveSet& a
 
 // sum rho((|T - B| - r)^2) / 2 over the used observations, plus the priors'
 // squares / 2; Gauss-Newton with IRLS weights.
+//
+// With `workers` (a SchurSolver's, SchurSolver::workers()) the cycles are
+// split over its threads, as the Schur reduction's are: on the full port the
+// linearisation and the cost were an eighth of the solve, on one core.
 class RangeObjective final : public Objective {
  public:
-  RangeObjective(const Problem& problem, RobustLoss loss) : problem_(problem), loss_(loss) {}
+  RangeObjective(const Problem& problem, RobustLoss loss, WorkerPool* workers = nullptr)
+      : problem_(problem), loss_(loss), workers_(workers) {}
   double cost(const State& state, const ActiveSet& active) const override;
   void linearize(const State& state, const ActiveSet& active, BlockSystem* system) const override;
 
  private:
+  // Runs body(worker, begin, end) over the cycles, split over the workers if any.
+  template <typename Body>
+  void for_cycles(const Body& body) const;
+
   const Problem& problem_;
   RobustLoss loss_;
+  WorkerPool* workers_;
+  // Per worker but the first: its transponder blocks and cost, summed after
+  // (kept between calls so that an LM iteration allocates nothing).
+  mutable std::vector<std::vector<Mat2>> partial_tt_;
+  mutable std::vector<std::vector<Vec2>> partial_gt_;
+  mutable std::vector<double> partial_cost_;
 };
 
 // The paper's F: sum w (r^2 - |T - B|^2 - dz^2)^2, w = 10 / r^2, plus

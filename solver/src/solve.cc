@@ -92,7 +92,7 @@ internal::LmResult run_refinement(const Problem& problem, const SolveOptions& op
     return internal::levenberg_marquardt(problem, active, seed_objective, solver, lm, state);
   }
   const internal::RangeObjective range_objective(
-      problem, internal::RobustLoss{loss, options.loss_scale_sigmas * sigma});
+      problem, internal::RobustLoss{loss, options.loss_scale_sigmas * sigma}, solver.workers());
   return internal::levenberg_marquardt(problem, active, range_objective, solver, lm, state);
 }
 

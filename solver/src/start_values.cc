@@ -450,7 +450,7 @@ LmResult refine_active(const Problem& problem, const ActiveSet& active, double l
   SchurSolver solver(problem, active,
                      small_site ? LinearSolverType::kAutomatic : LinearSolverType::kCholmod,
                      kDenseLimit, threads);
-  RangeObjective objective(problem, RobustLoss{Loss::kCauchy, loss_scale});
+  RangeObjective objective(problem, RobustLoss{Loss::kCauchy, loss_scale}, solver.workers());
   LmOptions options;
   options.max_iterations = max_iterations;
   options.function_tolerance = function_tolerance;

@@ -168,11 +168,11 @@ void fill_results(const Problem& problem, const Site& site, const State& state,
     for (char a : active.position_active) {
       unknowns += a != 0 ? 2 : 0;
     }
-    const RangeObjective objective(problem, RobustLoss{Loss::kNone, 1.0});
-    BlockSystem system;
-    objective.linearize(state, active, &system);
     SchurSolver solver(problem, active, options.linear_solver, options.dense_limit,
                        options.threads);
+    const RangeObjective objective(problem, RobustLoss{Loss::kNone, 1.0}, solver.workers());
+    BlockSystem system;
+    objective.linearize(state, active, &system);
     covariance_ok = solver.transponder_covariance(system, &covariance);
     if (covariance_ok && joint_covariance != nullptr) {
       covariance = *joint_covariance;
