@@ -4,6 +4,7 @@
 
 #include <Eigen/Dense>
 #include <cmath>
+#include <string>
 #include <vector>
 
 #include "lprcal/simulate.h"
@@ -99,6 +100,25 @@ TEST(PlaceCyclesOneSided, TakesTheReflectionOutAndLeavesCleanCyclesAlone) {
     reflected_cycles.push_back(k);
   }
   ASSERT_GE(reflected_cycles.size(), 50u);
+  // The cycles are tested split over threads: the same placements and ranges on every split.
+  for (int threads : {2, 3}) {
+    SCOPED_TRACE("threads " + std::to_string(threads));
+    internal::ReflectionTestOptions split = reflection;
+    split.threads = threads;
+    std::vector<char> split_allowed = allowed;
+    internal::State split_state = state;
+    internal::ReflectionTestOptions serial = reflection;
+    serial.threads = 1;
+    std::vector<char> serial_allowed = allowed;
+    internal::State serial_state = state;
+    const int moved =
+        internal::place_cycles_one_sided(problem, split, &split_allowed, &split_state);
+    EXPECT_EQ(moved,
+              internal::place_cycles_one_sided(problem, serial, &serial_allowed, &serial_state));
+    EXPECT_GE(moved, static_cast<int>(reflected_cycles.size()) / 2);
+    EXPECT_EQ(split_allowed, serial_allowed);
+    EXPECT_EQ(split_state.position, serial_state.position);
+  }
   internal::place_cycles_one_sided(problem, reflection, &allowed, &state);
   int placed_back = 0;
   for (int k : reflected_cycles) {

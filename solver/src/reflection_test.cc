@@ -3,6 +3,9 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <thread>
+
+#include "block_system.h"
 
 namespace lprcal::internal {
 
@@ -111,103 +114,117 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
     const double z = (point - predicted[k]).norm() / scatter;
     return 0.5 * std::min(z * z, options.long_sigmas * options.long_sigmas);
   };
-  int moved = 0;
-  std::vector<Ranged> ranged;
-  std::vector<char> use;
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    if (state->position_active[k] == 0) {
-      continue;
-    }
-    ranged.clear();
-    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      const int t = problem.obs[o].transponder;
-      if (state->transponder_active[t] != 0 && problem.multipath[o] == 0) {
-        ranged.push_back(
-            Ranged{o, state->transponder[t], problem.height_difference[t], problem.obs[o].range_m});
+  // Each cycle reads the transponders and its own placement and writes only
+  // its own placement and ranges: the cycles are split over the threads, and
+  // the result does not depend on the split.
+  const int threads = options.threads > 0
+                          ? options.threads
+                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  WorkerPool pool(threads);
+  std::vector<int> moved_by(static_cast<std::size_t>(pool.size()), 0);
+  pool.run(problem.num_cycles(), [&](int worker, int first, int last) {
+    std::vector<Ranged> ranged;
+    std::vector<char> use;
+    int& moved = moved_by[static_cast<std::size_t>(worker)];
+    for (int k = first; k < last; ++k) {
+      if (state->position_active[k] == 0) {
+        continue;
       }
-    }
-    const int n = static_cast<int>(ranged.size());
-    // Leaving a range out must leave the point overdetermined.
-    if (n < 4) {
-      continue;
-    }
-    const Vec2 current = state->position[k];
-    // A cycle whose every range is used and fits within the noise has no
-    // reflection that placed it: the subsets cannot gain, and trying them is
-    // most of this test's cost.
-    bool suspect = false;
-    for (const Ranged& r : ranged) {
-      const double z = residual(r, current) / sigma;
-      suspect = suspect || (*allowed)[r.obs] == 0 || std::abs(z) > options.suspect_sigmas;
-    }
-    if (!suspect) {
-      continue;
-    }
-    const double current_score = score_of(ranged, current) + motion_score(k, current);
-    double best_score = current_score;
-    Vec2 best = current;
-    // Each subset is refitted on what it explains (twice), so one left-out
-    // reflection can take a second, or a clean range come back, and the
-    // placement is the fit of its explained ranges.
-    auto try_without = [&](int left_out_a, int left_out_b) {
-      use.assign(ranged.size(), 1);
-      if (left_out_a < 0) {
-        for (std::size_t i = 0; i < ranged.size(); ++i) {
-          use[i] = explained(ranged[i], current) ? 1 : 0;
+      ranged.clear();
+      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+        const int t = problem.obs[o].transponder;
+        if (state->transponder_active[t] != 0 && problem.multipath[o] == 0) {
+          ranged.push_back(Ranged{o, state->transponder[t], problem.height_difference[t],
+                                  problem.obs[o].range_m});
         }
-      } else {
-        use[static_cast<std::size_t>(left_out_a)] = 0;
       }
-      if (left_out_b >= 0) {
-        use[static_cast<std::size_t>(left_out_b)] = 0;
+      const int n = static_cast<int>(ranged.size());
+      // Leaving a range out must leave the point overdetermined.
+      if (n < 4) {
+        continue;
       }
-      Vec2 point = current;
-      for (int round = 0; round < 2; ++round) {
+      const Vec2 current = state->position[k];
+      // A cycle whose every range is used and fits within the noise has no
+      // reflection that placed it: the subsets cannot gain, and trying them is
+      // most of this test's cost.
+      bool suspect = false;
+      for (const Ranged& r : ranged) {
+        const double z = residual(r, current) / sigma;
+        suspect = suspect || (*allowed)[r.obs] == 0 || std::abs(z) > options.suspect_sigmas;
+      }
+      if (!suspect) {
+        continue;
+      }
+      const double current_score = score_of(ranged, current) + motion_score(k, current);
+      double best_score = current_score;
+      Vec2 best = current;
+      // Each subset is refitted on what it explains (twice), so one left-out
+      // reflection can take a second, or a clean range come back, and the
+      // placement is the fit of its explained ranges.
+      auto try_without = [&](int left_out_a, int left_out_b) {
+        use.assign(ranged.size(), 1);
+        if (left_out_a < 0) {
+          for (std::size_t i = 0; i < ranged.size(); ++i) {
+            use[i] = explained(ranged[i], current) ? 1 : 0;
+          }
+        } else {
+          use[static_cast<std::size_t>(left_out_a)] = 0;
+        }
+        if (left_out_b >= 0) {
+          use[static_cast<std::size_t>(left_out_b)] = 0;
+        }
+        Vec2 point = current;
+        for (int round = 0; round < 2; ++round) {
+          if (!fit_point(ranged, use, &point)) {
+            return;
+          }
+          int kept = 0;
+          for (std::size_t i = 0; i < ranged.size(); ++i) {
+            use[i] = explained(ranged[i], point) ? 1 : 0;
+            kept += use[i];
+          }
+          if (kept < 3) {
+            return;
+          }
+        }
+        // The placement is the fit of what it explains.
         if (!fit_point(ranged, use, &point)) {
           return;
         }
-        int kept = 0;
-        for (std::size_t i = 0; i < ranged.size(); ++i) {
-          use[i] = explained(ranged[i], point) ? 1 : 0;
-          kept += use[i];
+        const double score = score_of(ranged, point) + motion_score(k, point);
+        if (score < best_score) {
+          best_score = score;
+          best = point;
         }
-        if (kept < 3) {
-          return;
+      };
+      try_without(-1, -1);  // the refit on what the placement explains
+      for (int a = 0; a < n; ++a) {
+        try_without(a, -1);
+        for (int b = a + 1; b < n && n >= 5; ++b) {
+          try_without(a, b);
         }
       }
-      // The placement is the fit of what it explains.
-      if (!fit_point(ranged, use, &point)) {
-        return;
+      // Moved only where the better placement lies off the noise of this one
+      // and explains other ranges than the allowed ones: a refit of the same
+      // ranges is the refinement's work.
+      bool changes = false;
+      for (const Ranged& r : ranged) {
+        changes = changes || (explained(r, best) != ((*allowed)[r.obs] != 0));
       }
-      const double score = score_of(ranged, point) + motion_score(k, point);
-      if (score < best_score) {
-        best_score = score;
-        best = point;
+      if (best_score >= current_score - options.min_gain || !changes ||
+          (best - current).norm() <= sigma) {
+        continue;
       }
-    };
-    try_without(-1, -1);  // the refit on what the placement explains
-    for (int a = 0; a < n; ++a) {
-      try_without(a, -1);
-      for (int b = a + 1; b < n && n >= 5; ++b) {
-        try_without(a, b);
+      state->position[k] = best;
+      for (const Ranged& r : ranged) {
+        (*allowed)[r.obs] = explained(r, best) ? 1 : 0;
       }
+      ++moved;
     }
-    // Moved only where the better placement lies off the noise of this one
-    // and explains other ranges than the allowed ones: a refit of the same
-    // ranges is the refinement's work.
-    bool changes = false;
-    for (const Ranged& r : ranged) {
-      changes = changes || (explained(r, best) != ((*allowed)[r.obs] != 0));
-    }
-    if (best_score >= current_score - options.min_gain || !changes ||
-        (best - current).norm() <= sigma) {
-      continue;
-    }
-    state->position[k] = best;
-    for (const Ranged& r : ranged) {
-      (*allowed)[r.obs] = explained(r, best) ? 1 : 0;
-    }
-    ++moved;
+  });
+  int moved = 0;
+  for (int count : moved_by) {
+    moved += count;
   }
   return moved;
 }

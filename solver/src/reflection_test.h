@@ -26,6 +26,8 @@ struct ReflectionTestOptions {
   double min_gain = 2.0;      // score a new placement must gain to be taken
   // A cycle is tested only if a range of it is not used or is off by more.
   double suspect_sigmas = 2.0;
+  // Threads the cycles are split over (each cycle is tested on its own); 0: every core.
+  int threads = 1;
 };
 
 // Moves each located cycle whose ranges a subset placement explains better

@@ -452,6 +452,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     // (PriorSolve.APriorFarOffTheRangesIsNamed).
     internal::ReflectionTestOptions reflection;
     reflection.long_sigmas = options.reject_sigmas;
+    reflection.threads = options.threads;
     const int kReflectionRounds = has_priors(problem) ? 0 : 3;
     for (int round = 0; round < kReflectionRounds; ++round) {
       reflection.sigma_m = residual_sigma(problem, state, sigma, allowed);
