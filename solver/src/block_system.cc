@@ -58,8 +58,12 @@ Mat2 damped(const Mat2& m, double lambda) {
   return out;
 }
 
-// Below this many cycles a second thread does not pay for its hand-over (at
-// the paper's 5 000 cycles a reduction is a few hundred microseconds).
+// Below this many active cycles a second thread does not pay for its
+// hand-over (at the paper's 5 000 cycles a reduction is a few hundred
+// microseconds). Counted over the active cycles, not the drive's: the start
+// values' growth refines windows of a few cycles of the port's 200 000, and
+// handing those over cost more than the work (with the objective's loops on
+// the pool too, 4 s more process CPU on the full port).
 constexpr int kMinCyclesForThreads = 20000;
 
 }  // namespace
@@ -143,7 +147,10 @@ SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, Linear
     : problem_(problem), active_(active) {
   threads_ = threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency());
   threads_ = std::clamp(threads_, 1, 64);
-  if (threads_ > 1 && problem.num_cycles() >= kMinCyclesForThreads) {
+  const auto active_cycles =
+      std::count_if(active.position_active.begin(), active.position_active.end(),
+                    [](char position) { return position != 0; });
+  if (threads_ > 1 && active_cycles >= kMinCyclesForThreads) {
     pool_ = std::make_unique<WorkerPool>(threads_);
   } else {
     threads_ = 1;
