@@ -25,6 +25,9 @@ struct BlockSystem {
   std::vector<Vec2> gb;  // per cycle: gradient
   std::vector<Mat2> tb;  // per observation: d2/dT_i dB_k
 
+  // Clears the transponder blocks and sizes the others. The blocks of an
+  // active cycle and of a used observation are written by the linearisation
+  // (cleared at the start of each active cycle); no one reads the others.
   void reset(const Problem& problem);
 };
 
@@ -93,6 +96,10 @@ class SchurSolver {
   bool transponder_covariance(const BlockSystem& system, std::vector<Mat2>* covariance);
 
   const char* linear_solver_name() const;
+
+  // The threads the per-cycle loops are split over; nullptr where the drive is
+  // too short to pay for them. For the objective's linearisation and cost.
+  WorkerPool* workers() const { return pool_.get(); }
 
  private:
   bool reduce(const BlockSystem& system, double lambda);

@@ -27,7 +27,20 @@ struct RobustLoss {
   double shorter_scale = 0.0;  // metres
 
   double rho(double s) const;
-  double weight(double s) const;  // rho'(s): the IRLS weight
+  // rho'(s): the IRLS weight. Inline: it is called once per range of every
+  // linearisation (2.4 % of the full port's solve as a call).
+  double weight(double s) const {
+    const double c2 = scale * scale;
+    switch (type) {
+      case Loss::kCauchy:
+        return 1.0 / (1.0 + s / c2);
+      case Loss::kHuber:
+        return s <= c2 ? 1.0 : scale / std::sqrt(s);
+      case Loss::kNone:
+        return 1.0;
+    }
+    return 1.0;
+  }
   // The same of one residual e = predicted - measured, with its side's scale.
   double residual_rho(double e) const {
     return e > 0.0 && one_sided() ? shorter_side().rho(e * e) : rho(e * e);
@@ -123,15 +136,30 @@ double prior_cost(const Problem& problem, const State& state, const ActiveSet& a
 
 // sum rho((|T - B| - r)^2) / 2 over the used observations, plus the priors'
 // squares / 2; Gauss-Newton with IRLS weights.
+//
+// With `workers` (a SchurSolver's, SchurSolver::workers()) the cycles are
+// split over its threads, as the Schur reduction's are: on the full port the
+// linearisation and the cost were an eighth of the solve, on one core.
 class RangeObjective final : public Objective {
  public:
-  RangeObjective(const Problem& problem, RobustLoss loss) : problem_(problem), loss_(loss) {}
+  RangeObjective(const Problem& problem, RobustLoss loss, WorkerPool* workers = nullptr)
+      : problem_(problem), loss_(loss), workers_(workers) {}
   double cost(const State& state, const ActiveSet& active) const override;
   void linearize(const State& state, const ActiveSet& active, BlockSystem* system) const override;
 
  private:
+  // Runs body(worker, begin, end) over the cycles, split over the workers if any.
+  template <typename Body>
+  void for_cycles(const Body& body) const;
+
   const Problem& problem_;
   RobustLoss loss_;
+  WorkerPool* workers_;
+  // Per worker but the first: its transponder blocks and cost, summed after
+  // (kept between calls so that an LM iteration allocates nothing).
+  mutable std::vector<std::vector<Mat2>> partial_tt_;
+  mutable std::vector<std::vector<Vec2>> partial_gt_;
+  mutable std::vector<double> partial_cost_;
 };
 
 // The paper's F: sum w (r^2 - |T - B|^2 - dz^2)^2, w = 10 / r^2, plus

@@ -105,7 +105,7 @@ internal::LmResult run_refinement(const Problem& problem, const SolveOptions& op
   if (one_sided) {
     robust.shorter_scale = kScreenShorterScaleFactor * robust.scale;
   }
-  const internal::RangeObjective range_objective(problem, robust);
+  const internal::RangeObjective range_objective(problem, robust, solver.workers());
   return internal::levenberg_marquardt(problem, active, range_objective, solver, lm, state);
 }
 
@@ -471,6 +471,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     // (PriorSolve.APriorFarOffTheRangesIsNamed).
     internal::ReflectionTestOptions reflection;
     reflection.long_sigmas = options.reject_sigmas;
+    reflection.threads = options.threads;
     const int kReflectionRounds = has_priors(problem) ? 0 : 3;
     for (int round = 0; round < kReflectionRounds; ++round) {
       reflection.sigma_m = residual_sigma(problem, state, sigma, allowed);
@@ -702,6 +703,13 @@ bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
 
 // Iterations of the refinement that screens each freed known coordinate.
 constexpr int kKnownScreenIterations = 4;
+// Iterations of the first look at a freed known coordinate. Its one
+// Gauss-Newton step moved the coordinates 43-98 % of the way the converged
+// refinement did (the tests' wrong and right known values, the straight
+// track's the least): one it leaves within a quarter of the limit is cleared
+// without the screen's further iterations, since to be beyond the limit the
+// step would have had to cover less than a quarter of the way.
+constexpr int kKnownFirstLookIterations = 1;
 
 // A wrong known coordinate (a typo, a moved transponder) is held by the
 // solve and absorbed: the geometry bends to it and the residual test throws
@@ -729,11 +737,14 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
   // The question is whether a coordinate moves by more than `limit`, not
   // where a converged second survey puts it: from the solution, a few steps
   // settle that (converged refinements took 9 to 35 iterations each, most of
-  // the whole solve's instructions on the port). A coordinate the short run
-  // leaves unconverged within half the limit is refined on to convergence
-  // from there, so a borderline move is judged as before.
+  // the whole solve's instructions on the port), and one step clears most
+  // coordinates. A coordinate the short run leaves unconverged beyond half
+  // the limit is refined on to convergence from there, so a borderline move
+  // is judged as before.
   SolveOptions screen_options = options;
   screen_options.max_iterations = std::min(options.max_iterations, kKnownScreenIterations);
+  SolveOptions look_options = options;
+  look_options.max_iterations = std::min(options.max_iterations, kKnownFirstLookIterations);
   for (int t = 0; t < problem.num_transponders(); ++t) {
     for (int axis = 0; axis < 2; ++axis) {
       if (!problem.fixed[t][axis] || solved.transponder_active[t] == 0) {
@@ -742,18 +753,29 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
       // A prior is freed with its residual: the ranges alone place the coordinate.
       freed.fixed[t][axis] = false;
       freed.prior_weight[t][axis] = 0.0;
-      State state = solved;
       std::string solver_name;
-      internal::LmResult lm = run_refinement(freed, screen_options, Objective::kRange,
-                                             Loss::kCauchy, allowed, sigma, &state, &solver_name);
-      if (lm.termination == TerminationType::kNoConvergence && state.transponder[t].allFinite() &&
-          std::abs(state.transponder[t](axis) - problem.known[t](axis)) > 0.5 * limit) {
-        lm = run_refinement(freed, options, Objective::kRange, Loss::kCauchy, allowed, sigma,
+      State state = solved;
+      const internal::LmResult look =
+          run_refinement(freed, look_options, Objective::kRange, Loss::kCauchy, allowed, sigma,
+                         &state, &solver_name);
+      const bool cleared =
+          look.termination != TerminationType::kFailure && state.transponder[t].allFinite() &&
+          std::abs(state.transponder[t](axis) - problem.known[t](axis)) <= 0.25 * limit;
+      internal::LmResult lm = look;
+      if (!cleared) {
+        state = solved;
+        lm = run_refinement(freed, screen_options, Objective::kRange, Loss::kCauchy, allowed, sigma,
                             &state, &solver_name);
+        if (lm.termination == TerminationType::kNoConvergence && state.transponder[t].allFinite() &&
+            std::abs(state.transponder[t](axis) - problem.known[t](axis)) > 0.5 * limit) {
+          lm = run_refinement(freed, options, Objective::kRange, Loss::kCauchy, allowed, sigma,
+                              &state, &solver_name);
+        }
       }
       freed.fixed[t][axis] = true;
       freed.prior_weight[t][axis] = problem.prior_weight[t][axis];
-      if (lm.termination == TerminationType::kFailure || !state.transponder[t].allFinite()) {
+      if (cleared || lm.termination == TerminationType::kFailure ||
+          !state.transponder[t].allFinite()) {
         continue;
       }
       const double by = state.transponder[t](axis) - problem.known[t](axis);
@@ -903,6 +925,7 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
   // and ranges polled during a cycle moved along it to the cycle's instant.
   internal::RangeSeriesOptions series_options;
   series_options.range_sigma_m = site.range_sigma_m;
+  series_options.threads = options.threads;
   const internal::RangeSeries series = internal::filter_range_series(drive, series_options);
   Drive aligned = drive;
   for (std::size_t i = 0; i < aligned.ranges.size(); ++i) {
