@@ -59,14 +59,15 @@ TEST_F(ReportCli, WritesTheReportWithTheTable) {
             std::string::npos);
 }
 
-// A survey the solver refuses: the seed site with real-world effects, seed 5,
-// whose range scale lands in a wrong minimum (docs/solver.md; the residuals'
-// runs test refuses it). The straight track served before, but its faster
-// start values now converge with every undecided transponder poor.
+// A survey the solver refuses: the seed site with every second range a gross
+// error, as from a unit that garbles half its replies. Real drives that were
+// refused served before (the straight track, then the seed site with every
+// effect, seed 5), until the solver learnt to survey them; no solver should
+// survey this one.
 TEST_F(ReportCli, ARefusedSurveyGetsItsReportButNoTable) {
   const testing::CommandResult sim =
-      testing::run_command({kLprcal, "simulate", "--kind", "seed", "--seed", "5", "--effects",
-                            "real", "--out", dir_.file("refused")});
+      testing::run_command({kLprcal, "simulate", "--kind", "seed", "--seed", "1", "--gross", "0.5",
+                            "--out", dir_.file("refused")});
   ASSERT_EQ(sim.exit_code, 0) << sim.err;
   const testing::CommandResult run =
       testing::run_command({kLprcal, "solve", "--drive", dir_.file("refused/drive.csv"), "--site",
