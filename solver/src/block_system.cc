@@ -68,6 +68,12 @@ constexpr int kMinCyclesForThreads = 20000;
 
 }  // namespace
 
+int thread_count(int requested) {
+  const int count =
+      requested > 0 ? requested : static_cast<int>(std::thread::hardware_concurrency());
+  return std::clamp(count, 1, 64);
+}
+
 WorkerPool::WorkerPool(int threads) {
   for (int w = 1; w < threads; ++w) {
     workers_.emplace_back([this, w] { loop(w); });
@@ -132,21 +138,10 @@ void WorkerPool::loop(int worker) {
   }
 }
 
-template <typename Body>
-void SchurSolver::for_cycles(const Body& body) {
-  const int n = problem_.num_cycles();
-  if (!pool_) {
-    body(0, 0, n);
-    return;
-  }
-  pool_->run(n, body);
-}
-
 SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, LinearSolverType type,
                          int dense_limit, int threads)
     : problem_(problem), active_(active) {
-  threads_ = threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency());
-  threads_ = std::clamp(threads_, 1, 64);
+  threads_ = thread_count(threads);
   const auto active_cycles =
       std::count_if(active.position_active.begin(), active.position_active.end(),
                     [](char position) { return position != 0; });
@@ -243,7 +238,7 @@ bool SchurSolver::reduce(const BlockSystem& system, double lambda) {
 
   // Each worker accumulates into its own blocks; summed afterwards, so no locks.
   std::fill(worker_ok_.begin(), worker_ok_.end(), 1);
-  for_cycles([&](int w, int begin, int end) {
+  split_over(pool_.get(), problem_.num_cycles(), [&](int w, int begin, int end) {
     std::vector<Mat2>& blocks = partial_blocks_[w];
     std::vector<Vec2>& rhs = partial_rhs_[w];
     blocks.assign(num_pairs_, Mat2::Zero());
@@ -359,7 +354,7 @@ bool SchurSolver::solve(const BlockSystem& system, double lambda, std::vector<Ve
     }
   }
   dB->assign(n, Vec2::Zero());
-  for_cycles([&](int, int begin, int end) {
+  split_over(pool_.get(), problem_.num_cycles(), [&](int, int begin, int end) {
     for (int k = begin; k < end; ++k) {
       if (active_.position_active[k] == 0) {
         continue;

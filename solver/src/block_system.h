@@ -50,6 +50,10 @@ class ReducedSystemSolver;
 // Threads kept for the life of a SchurSolver: the per-cycle loops of every LM
 // iteration are split over them without starting a thread each time (a fresh
 // std::thread per reduction made two cores slower than one).
+// The threads to run on for a requested count: 0 is every core; at least 1,
+// at most 64 (SolveOptions::threads' bounds).
+int thread_count(int requested);
+
 class WorkerPool {
  public:
   explicit WorkerPool(int threads);
@@ -75,6 +79,17 @@ class WorkerPool {
   int pending_ = 0;
   bool stop_ = false;
 };
+
+// Runs body(worker, begin, end) over [0, count): on the pool's threads where
+// there is one, else at once on this thread as worker 0.
+template <typename Body>
+void split_over(WorkerPool* pool, int count, const Body& body) {
+  if (pool == nullptr) {
+    body(0, 0, count);
+    return;
+  }
+  pool->run(count, body);
+}
 
 class SchurSolver {
  public:
@@ -103,9 +118,6 @@ class SchurSolver {
 
  private:
   bool reduce(const BlockSystem& system, double lambda);
-
-  template <typename Body>
-  void for_cycles(const Body& body);
 
   const Problem& problem_;
   const ActiveSet& active_;

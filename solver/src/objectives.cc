@@ -17,19 +17,10 @@ double RobustLoss::rho(double s) const {
   return s;
 }
 
-template <typename Body>
-void RangeObjective::for_cycles(const Body& body) const {
-  if (workers_ == nullptr || workers_->size() == 1) {
-    body(0, 0, problem_.num_cycles());
-    return;
-  }
-  workers_->run(problem_.num_cycles(), body);
-}
-
 double RangeObjective::cost(const State& state, const ActiveSet& active) const {
   const int chunks = workers_ != nullptr ? workers_->size() : 1;
   partial_cost_.assign(static_cast<std::size_t>(chunks), 0.0);
-  for_cycles([&](int worker, int begin, int end) {
+  split_over(workers_, problem_.num_cycles(), [&](int worker, int begin, int end) {
     RhoSum total(loss_);
     for (int k = begin; k < end; ++k) {
       if (active.position_active[k] == 0) {
@@ -77,7 +68,7 @@ void RangeObjective::linearize(const State& state, const ActiveSet& active,
   const std::size_t chunks = workers_ != nullptr ? static_cast<std::size_t>(workers_->size()) : 1;
   partial_tt_.resize(chunks);
   partial_gt_.resize(chunks);
-  for_cycles([&](int worker, int begin, int end) {
+  split_over(workers_, problem_.num_cycles(), [&](int worker, int begin, int end) {
     // The first worker adds into the system itself, the others into their own blocks.
     std::vector<Mat2>& tt = worker == 0 ? system->tt : partial_tt_[worker];
     std::vector<Vec2>& gt = worker == 0 ? system->gt : partial_gt_[worker];

@@ -148,10 +148,6 @@ class RangeObjective final : public Objective {
   void linearize(const State& state, const ActiveSet& active, BlockSystem* system) const override;
 
  private:
-  // Runs body(worker, begin, end) over the cycles, split over the workers if any.
-  template <typename Body>
-  void for_cycles(const Body& body) const;
-
   const Problem& problem_;
   RobustLoss loss_;
   WorkerPool* workers_;

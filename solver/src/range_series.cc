@@ -5,7 +5,6 @@
 #include <cmath>
 #include <cstdint>
 #include <map>
-#include <thread>
 #include <unordered_map>
 
 #include "block_system.h"
@@ -170,9 +169,7 @@ RangeSeries filter_range_series(const Drive& drive, const RangeSeriesOptions& op
   // Each series is filtered on its own and writes only its own ranges'
   // entries, so the transponders are split over the threads, balanced by their
   // ranges; the result does not depend on the split.
-  const int threads = options.threads > 0
-                          ? options.threads
-                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads = thread_count(options.threads);
   std::vector<int> multipath_count(static_cast<std::size_t>(threads), 0);
   std::vector<int> aligned_count(multipath_count.size(), 0);
   auto filter_one = [&](std::vector<Point>& points, int worker) {

@@ -3,7 +3,6 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
-#include <thread>
 
 #include "block_system.h"
 
@@ -117,9 +116,7 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
   // Each cycle reads the transponders and its own placement and writes only
   // its own placement and ranges: the cycles are split over the threads, and
   // the result does not depend on the split.
-  const int threads = options.threads > 0
-                          ? options.threads
-                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const int threads = thread_count(options.threads);
   WorkerPool pool(threads);
   std::vector<int> moved_by(static_cast<std::size_t>(pool.size()), 0);
   pool.run(problem.num_cycles(), [&](int worker, int first, int last) {
