@@ -381,8 +381,9 @@ int run_demo(const SimulateArguments& args) {
     double error = std::nan("");
     if (std::isfinite(row.x_m) && truth.count(row.id) != 0) {
       error = std::hypot(row.x_m - truth[row.id]->x_m, row.y_m - truth[row.id]->y_m);
-      // Ambiguous: either candidate may be the truth, and neither is a survey.
-      if (row.status == lprcal::TransponderStatus::kAmbiguous) {
+      // Ambiguous or conflicting: either place may be the truth, and neither is a survey.
+      if (row.status == lprcal::TransponderStatus::kAmbiguous ||
+          row.status == lprcal::TransponderStatus::kConflicting) {
         error = std::min(
             error, std::hypot(row.x_alt_m - truth[row.id]->x_m, row.y_alt_m - truth[row.id]->y_m));
       } else if (row.status != lprcal::TransponderStatus::kKnown) {

@@ -834,18 +834,28 @@ nlohmann::json Daemon::cmd_write(const nlohmann::json& request) {
   }
   const Survey survey = survey_from_json(c->survey_json);
   const TransponderTable table = table_from_survey(survey, force);
-  // Like an unobservable one, an ambiguous transponder has no surveyed position
-  // (two mirror images fit): it is never written, and the log says so.
+  // Like an unobservable one, an ambiguous transponder (two mirror images
+  // fit) or a conflicting one (its ranges came from two places) has no
+  // surveyed position: it is never written, and the log says so.
   std::string ambiguous;
+  std::string conflicting;
   for (const TransponderResult& t : survey.transponders) {
     if (t.status == TransponderStatus::kAmbiguous) {
       ambiguous += (ambiguous.empty() ? "" : ", ") + std::to_string(t.id);
+    } else if (t.status == TransponderStatus::kConflicting) {
+      conflicting += (conflicting.empty() ? "" : ", ") + std::to_string(t.id);
     }
   }
   if (!ambiguous.empty()) {
     log_line(LogPriority::kWarning, "calibration " + std::to_string(id) +
                                         ": not writing the ambiguous transponders " + ambiguous +
                                         " (either side of the track fits their ranges)");
+  }
+  if (!conflicting.empty()) {
+    log_line(LogPriority::kWarning,
+             "calibration " + std::to_string(id) + ": not writing the conflicting transponders " +
+                 conflicting +
+                 " (their ranges came from two places: moved during the drive, or ids swapped)");
   }
   const std::string problem = table_problem(table);
   if (!problem.empty()) {

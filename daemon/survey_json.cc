@@ -25,8 +25,9 @@ constexpr int kFormatVersion = 2;
 constexpr int kOldestFormatVersion = 1;
 
 constexpr TransponderStatus kStatuses[] = {
-    TransponderStatus::kKnown, TransponderStatus::kOk, TransponderStatus::kPoor,
-    TransponderStatus::kUnobservable, TransponderStatus::kAmbiguous};
+    TransponderStatus::kKnown,     TransponderStatus::kOk,
+    TransponderStatus::kPoor,      TransponderStatus::kUnobservable,
+    TransponderStatus::kAmbiguous, TransponderStatus::kConflicting};
 constexpr RangeUse kRangeUses[] = {RangeUse::kUsed, RangeUse::kUnitError, RangeUse::kOutlier,
                                    RangeUse::kNotLocated, RangeUse::kMultipath};
 constexpr TerminationType kTerminations[] = {
@@ -59,9 +60,10 @@ Json to_json(const TransponderResult& t) {
   j["ranges_rejected"] = t.ranges_rejected;
   j["rms_residual_m"] = number(t.rms_residual_m);
   j["status"] = to_string(t.status);
-  // Only an ambiguous row has a second candidate; the other rows are written
-  // as before, so surveys without one still read in an older program.
-  if (t.status == TransponderStatus::kAmbiguous) {
+  // Only an ambiguous or conflicting row has a second place; the other rows
+  // are written as before, so surveys without one still read in an older
+  // program.
+  if (t.status == TransponderStatus::kAmbiguous || t.status == TransponderStatus::kConflicting) {
     j["x_alt_m"] = number(t.x_alt_m);
     j["y_alt_m"] = number(t.y_alt_m);
   }
@@ -102,6 +104,9 @@ Json to_json(const Summary& s) {
   j["transponders_unobservable"] = s.transponders_unobservable;
   if (s.transponders_ambiguous > 0) {
     j["transponders_ambiguous"] = s.transponders_ambiguous;
+  }
+  if (s.transponders_conflicting > 0) {
+    j["transponders_conflicting"] = s.transponders_conflicting;
   }
   j["residual_rms_m"] = number(s.residual_rms_m);
   j["variance_factor"] = number(s.variance_factor);
@@ -368,6 +373,9 @@ Summary summary_from(const Json& value, const std::string& path) {
   s.transponders_unobservable = f.int32("transponders_unobservable");
   if (f.has("transponders_ambiguous")) {
     s.transponders_ambiguous = f.int32("transponders_ambiguous");
+  }
+  if (f.has("transponders_conflicting")) {
+    s.transponders_conflicting = f.int32("transponders_conflicting");
   }
   s.residual_rms_m = f.real("residual_rms_m");
   s.variance_factor = f.real("variance_factor");

@@ -89,8 +89,10 @@ std::vector<MovedTransponder> moved_transponders(const Survey& survey,
                                                  double tolerance_m) {
   std::vector<MovedTransponder> moved;
   for (const TransponderResult& t : survey.transponders) {
-    // An ambiguous position may be the mirror image: no evidence of a move.
-    if (!has_position(t) || t.status == TransponderStatus::kAmbiguous) {
+    // An ambiguous position may be the mirror image, and a conflicting one
+    // is already reported as from two places: no evidence of a move here.
+    if (!has_position(t) || t.status == TransponderStatus::kAmbiguous ||
+        t.status == TransponderStatus::kConflicting) {
       continue;
     }
     const auto entry = std::find_if(unit_table.begin(), unit_table.end(),

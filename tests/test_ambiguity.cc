@@ -471,10 +471,24 @@ TEST(AmbiguousTable, BadRowsAreNamed) {
   const std::string header = "transponder,x_m,y_m,status,x_alt_m,y_alt_m\n";
   expect_table_error(header + "1,1,2,ok,,\n2,1,2,ambiguous,,\n", 3, "x_alt_m",
                      "gives both candidates");
-  expect_table_error(header + "1,1,2,ok,3,4\n", 2, "x_alt_m", "only an ambiguous row");
+  expect_table_error(header + "1,1,2,ok,3,4\n", 2, "x_alt_m",
+                     "only an ambiguous or conflicting row");
   expect_table_error(header + "1,1,2,ambiguous,3,\n", 2, "y_alt_m", "given together");
   expect_table_error(header + "1,,,ambiguous,3,4\n", 2, "x_m", "gives both candidates");
-  expect_table_error(header + "1,1,2,mirrored,3,4\n", 2, "status", "or ambiguous");
+  expect_table_error(header + "1,1,2,mirrored,3,4\n", 2, "status", "ambiguous or conflicting");
+  expect_table_error(header + "1,1,2,conflicting,,\n", 2, "x_alt_m",
+                     "a conflicting row gives both places");
+}
+
+TEST(ConflictingTable, ReadsBackWithBothPlaces) {
+  const std::vector<TransponderResult> rows = parse_table_csv(
+      "transponder,x_m,y_m,status,x_alt_m,y_alt_m\n3,17.8893,350.8416,conflicting,48.2404,"
+      "264.1038\n",
+      "t.csv");
+  ASSERT_EQ(rows.size(), 1U);
+  EXPECT_EQ(rows[0].status, TransponderStatus::kConflicting);
+  EXPECT_DOUBLE_EQ(rows[0].x_alt_m, 48.2404);
+  EXPECT_DOUBLE_EQ(rows[0].y_alt_m, 264.1038);
 }
 
 }  // namespace

@@ -80,7 +80,8 @@ TEST(TableCsv, BadTablesAreNamed) {
   EXPECT_EQ(ErrorOf("transponder,x_m,y_m\n1,2,\n"),
             "prev.csv:2: field 'y_m': missing value (x_m and y_m are given together)");
   EXPECT_EQ(ErrorOf("transponder,x_m,y_m,status\n1,2,3,fine\n"),
-            "prev.csv:2: field 'status': expected known, ok, poor, unobservable or ambiguous, got "
+            "prev.csv:2: field 'status': expected known, ok, poor, unobservable, ambiguous or "
+            "conflicting, got "
             "'fine'");
   EXPECT_EQ(ErrorOf("transponder,x_m,y_m\n1,2,3\n1,4,5\n"),
             "prev.csv:3: field 'transponder': transponder 1 appears twice (first on line 2)");

@@ -72,6 +72,8 @@ const char* status_colour(TransponderStatus status) {
       return "#c62828";
     case TransponderStatus::kAmbiguous:
       return "#8e24aa";
+    case TransponderStatus::kConflicting:
+      return "#6d4c41";
   }
   return "#000000";
 }
@@ -487,6 +489,7 @@ Verdict verdict_of(const Prepared& p) {
   std::vector<int> poor;
   std::vector<int> unobservable;
   std::vector<int> ambiguous;
+  std::vector<int> conflicting;
   for (const TransponderResult& t : p.survey->transponders) {
     if (t.status == TransponderStatus::kPoor) {
       poor.push_back(t.id);
@@ -494,6 +497,8 @@ Verdict verdict_of(const Prepared& p) {
       unobservable.push_back(t.id);
     } else if (t.status == TransponderStatus::kAmbiguous) {
       ambiguous.push_back(t.id);
+    } else if (t.status == TransponderStatus::kConflicting) {
+      conflicting.push_back(t.id);
     }
   }
   const auto list = [](const std::vector<int>& ids) {
@@ -508,7 +513,7 @@ Verdict verdict_of(const Prepared& p) {
     v.text = "the survey has no transponders";
     return v;
   }
-  if (poor.empty() && unobservable.empty() && ambiguous.empty()) {
+  if (poor.empty() && unobservable.empty() && ambiguous.empty() && conflicting.empty()) {
     v.pass = true;
     v.text = "all " + std::to_string(p.survey->transponders.size()) +
              " transponders are within the tolerance of " + tolerance + " (" +
@@ -516,9 +521,10 @@ Verdict verdict_of(const Prepared& p) {
              std::to_string(s.transponders_known) + " known)";
     return v;
   }
-  v.text = std::to_string(poor.size() + unobservable.size() + ambiguous.size()) + " of " +
-           std::to_string(p.survey->transponders.size()) + " transponders fail the tolerance of " +
-           tolerance;
+  v.text =
+      std::to_string(poor.size() + unobservable.size() + ambiguous.size() + conflicting.size()) +
+      " of " + std::to_string(p.survey->transponders.size()) +
+      " transponders fail the tolerance of " + tolerance;
   if (!poor.empty()) {
     v.text += "; poor (95 % radius above it): " + list(poor);
   }
@@ -527,6 +533,10 @@ Verdict verdict_of(const Prepared& p) {
   }
   if (!ambiguous.empty()) {
     v.text += "; ambiguous (the drive cannot tell the side of its track): " + list(ambiguous);
+  }
+  if (!conflicting.empty()) {
+    v.text += "; conflicting (ranges from two places: moved during the drive, or ids swapped): " +
+              list(conflicting);
   }
   return v;
 }
@@ -773,9 +783,11 @@ void site_map(std::string& out, const Prepared& p) {
       svg += "<circle cx=\"" + px(x) + "\" cy=\"" + px(y) + "\" r=\"5\" fill=\"" + colour +
              "\" class=\"marker\"/>";
     }
-    // An ambiguous transponder's mirror image is as likely: drawn hollow, joined to it.
-    if (t->status() == TransponderStatus::kAmbiguous && std::isfinite(t->result->x_alt_m) &&
-        std::isfinite(t->result->y_alt_m)) {
+    // An ambiguous transponder's mirror image is as likely, and a conflicting
+    // one's second place as real: drawn hollow, joined to it.
+    if ((t->status() == TransponderStatus::kAmbiguous ||
+         t->status() == TransponderStatus::kConflicting) &&
+        std::isfinite(t->result->x_alt_m) && std::isfinite(t->result->y_alt_m)) {
       const double ax = f.x(t->result->x_alt_m);
       const double ay = f.y(t->result->y_alt_m);
       svg += "<line x1=\"" + px(x) + "\" y1=\"" + px(y) + "\" x2=\"" + px(ax) + "\" y2=\"" +
@@ -825,6 +837,9 @@ void site_map(std::string& out, const Prepared& p) {
   out +=
       "<span><i style=\"background:" + std::string(status_colour(TransponderStatus::kAmbiguous)) +
       "\"></i>ambiguous (either side of its track)</span>";
+  out +=
+      "<span><i style=\"background:" + std::string(status_colour(TransponderStatus::kConflicting)) +
+      "\"></i>conflicting (ranges from two places)</span>";
   out += "<span><i class=\"given\"></i>x or y given</span>";
   out +=
       "<span id=\"ellipse-scale\"><i class=\"ellipse-key\"></i>95 % error ellipse, "
@@ -1298,6 +1313,9 @@ void results_table(std::string& out, const Prepared& p) {
     } else if (status == TransponderStatus::kAmbiguous && r != nullptr) {
       check = "FAIL: side of the track undecided, or at " + fixed(r->x_alt_m, 4) + ", " +
               fixed(r->y_alt_m, 4);
+    } else if (status == TransponderStatus::kConflicting && r != nullptr) {
+      check = "FAIL: ranges from two places, also " + fixed(r->x_alt_m, 4) + ", " +
+              fixed(r->y_alt_m, 4) + " (moved, or ids swapped)";
     } else {
       check = "FAIL: no position";
     }
@@ -1428,7 +1446,7 @@ void summary_facts(std::string& out, const Prepared& p) {
   const auto fact = [&](const std::string& key, const std::string& value) {
     out += "<div><dt>" + key + "</dt><dd>" + value + "</dd></div>";
   };
-  std::size_t statuses[5] = {0, 0, 0, 0, 0};
+  std::size_t statuses[static_cast<int>(TransponderStatus::kConflicting) + 1] = {};
   for (const Transponder& t : p.transponders) {
     ++statuses[static_cast<int>(t.status())];
   }
@@ -1439,7 +1457,11 @@ void summary_facts(std::string& out, const Prepared& p) {
            count_text(statuses[static_cast<int>(TransponderStatus::kKnown)]) + " known, " +
            count_text(statuses[static_cast<int>(TransponderStatus::kUnobservable)]) +
            " unobservable, " +
-           count_text(statuses[static_cast<int>(TransponderStatus::kAmbiguous)]) + " ambiguous");
+           count_text(statuses[static_cast<int>(TransponderStatus::kAmbiguous)]) + " ambiguous" +
+           (statuses[static_cast<int>(TransponderStatus::kConflicting)] > 0
+                ? ", " + count_text(statuses[static_cast<int>(TransponderStatus::kConflicting)]) +
+                      " conflicting"
+                : std::string()));
   fact("ranges",
        count_text(p.drive.ranges.size()) + ": " + count_text(p.use_count[index_of(Use::kUsed)]) +
            " used, " + count_text(p.use_count[index_of(Use::kOutlier)]) + " outliers, " +

@@ -244,11 +244,7 @@ void classify_degenerate_geometry(const std::vector<TransponderGeometry>& geomet
     row.x_alt_m = other.x();
     row.y_alt_m = other.y();
   }
-  summary.transponders_known = summary.transponders_ok = summary.transponders_poor = 0;
-  summary.transponders_unobservable = summary.transponders_ambiguous = 0;
-  for (const TransponderResult& row : survey->transponders) {
-    count_status(row.status, &summary);
-  }
+  recount_statuses(survey);
 }
 
 void classify_degenerate_geometry(const Problem& problem, const Site& site, const State& state,

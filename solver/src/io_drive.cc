@@ -498,30 +498,36 @@ std::vector<TransponderResult> parse_table_csv(const std::string& text,
       bool known = false;
       for (const TransponderStatus status :
            {TransponderStatus::kKnown, TransponderStatus::kOk, TransponderStatus::kPoor,
-            TransponderStatus::kUnobservable, TransponderStatus::kAmbiguous}) {
+            TransponderStatus::kUnobservable, TransponderStatus::kAmbiguous,
+            TransponderStatus::kConflicting}) {
         if (name == to_string(status)) {
           t.status = status;
           known = true;
         }
       }
       if (!known) {
-        row.fail(kStatus,
-                 "expected known, ok, poor, unobservable or ambiguous, got " + quoted(name));
+        row.fail(kStatus, "expected known, ok, poor, unobservable, ambiguous or conflicting, got " +
+                              quoted(name));
       }
     }
-    // The second candidate belongs to an ambiguous row, and an ambiguous row
-    // has one: a reader must never take one of two mirror images for a survey.
+    // The second candidate belongs to an ambiguous or conflicting row, and
+    // such a row has one: a reader must never take one of two places for a
+    // survey.
+    const bool two_places =
+        t.status == TransponderStatus::kAmbiguous || t.status == TransponderStatus::kConflicting;
     const bool has_alternative = !std::isnan(t.x_alt_m) || !std::isnan(t.y_alt_m);
     if (std::isnan(t.x_alt_m) != std::isnan(t.y_alt_m)) {
       row.fail(std::isnan(t.x_alt_m) ? kXAlt : kYAlt,
                "missing value (x_alt_m and y_alt_m are given together)");
     }
-    if (t.status == TransponderStatus::kAmbiguous && (!has_alternative || std::isnan(t.x_m))) {
+    if (two_places && (!has_alternative || std::isnan(t.x_m))) {
       row.fail(has_alternative ? kX : kXAlt,
-               "an ambiguous row gives both candidates, x_m,y_m and x_alt_m,y_alt_m");
+               t.status == TransponderStatus::kAmbiguous
+                   ? "an ambiguous row gives both candidates, x_m,y_m and x_alt_m,y_alt_m"
+                   : "a conflicting row gives both places, x_m,y_m and x_alt_m,y_alt_m");
     }
-    if (t.status != TransponderStatus::kAmbiguous && has_alternative) {
-      row.fail(kXAlt, "only an ambiguous row has a second candidate, this one is " +
+    if (!two_places && has_alternative) {
+      row.fail(kXAlt, "only an ambiguous or conflicting row has a second place, this one is " +
                           std::string(to_string(t.status)));
     }
     first_listing.require_new(t.id, kTransponder, "transponder", row);
@@ -555,7 +561,8 @@ std::vector<TransponderPrior> parse_prior_csv(const std::string& text,
   for (const TransponderResult& t : rows) {
     lines.next(&line);
     row.assign(line);
-    if (t.status == TransponderStatus::kAmbiguous || t.status == TransponderStatus::kUnobservable) {
+    if (t.status == TransponderStatus::kAmbiguous || t.status == TransponderStatus::kConflicting ||
+        t.status == TransponderStatus::kUnobservable) {
       if (notes != nullptr) {
         notes->push_back(source_name + ":" + std::to_string(row.line()) + ": transponder " +
                          std::to_string(t.id) + " is " + to_string(t.status) +

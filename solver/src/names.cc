@@ -21,6 +21,8 @@ const char* to_string(TransponderStatus status) {
       return "unobservable";
     case TransponderStatus::kAmbiguous:
       return "ambiguous";
+    case TransponderStatus::kConflicting:
+      return "conflicting";
   }
   return "?";
 }
@@ -115,15 +117,20 @@ std::string Summary::one_line() const {
   const std::string ambiguous = transponders_ambiguous > 0
                                     ? ", " + std::to_string(transponders_ambiguous) + " ambiguous"
                                     : "";
+  const std::string conflicting =
+      transponders_conflicting > 0
+          ? ", " + std::to_string(transponders_conflicting) + " conflicting"
+          : "";
   char buffer[512];
-  std::snprintf(buffer, sizeof buffer,
-                "%s: objective %s, %d iterations, cost %.6g -> %.6g, rms residual %.4f m, "
-                "%.3f s (start %.3f s); transponders %d ok, %d poor, %d unobservable%s, %d known; "
-                "ranges %d used, %d rejected",
-                to_string(termination), objective.c_str(), iterations, initial_cost, final_cost,
-                residual_rms_m, total_seconds, start_seconds, transponders_ok, transponders_poor,
-                transponders_unobservable, ambiguous.c_str(), transponders_known, ranges_used,
-                ranges_rejected);
+  std::snprintf(
+      buffer, sizeof buffer,
+      "%s: objective %s, %d iterations, cost %.6g -> %.6g, rms residual %.4f m, "
+      "%.3f s (start %.3f s); transponders %d ok, %d poor, %d unobservable%s%s, %d known; "
+      "ranges %d used, %d rejected",
+      to_string(termination), objective.c_str(), iterations, initial_cost, final_cost,
+      residual_rms_m, total_seconds, start_seconds, transponders_ok, transponders_poor,
+      transponders_unobservable, ambiguous.c_str(), conflicting.c_str(), transponders_known,
+      ranges_used, ranges_rejected);
   std::string line = buffer;
   if (ranges_multipath > 0) {
     line += " (" + std::to_string(ranges_multipath) + " as multipath before the solve)";

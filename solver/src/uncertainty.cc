@@ -117,6 +117,19 @@ void count_status(TransponderStatus status, Summary* summary) {
     case TransponderStatus::kAmbiguous:
       ++summary->transponders_ambiguous;
       break;
+    case TransponderStatus::kConflicting:
+      ++summary->transponders_conflicting;
+      break;
+  }
+}
+
+void recount_statuses(Survey* survey) {
+  Summary& summary = survey->summary;
+  summary.transponders_known = summary.transponders_ok = summary.transponders_poor = 0;
+  summary.transponders_unobservable = summary.transponders_ambiguous = 0;
+  summary.transponders_conflicting = 0;
+  for (const TransponderResult& row : survey->transponders) {
+    count_status(row.status, &summary);
   }
 }
 

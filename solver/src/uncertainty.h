@@ -23,6 +23,9 @@ void drop_short_track_pieces(std::vector<PositionResult>* trajectory);
 // Adds one transponder of this status to the summary's counts.
 void count_status(TransponderStatus status, Summary* summary);
 
+// The summary's status counts from the survey's rows, after a status changed.
+void recount_statuses(Survey* survey);
+
 // `joint_covariance`, if given, replaces the transponder covariance of the
 // reduced system (in units of the range variance): the range calibration's
 // uncertainty marginalised in.

@@ -283,7 +283,7 @@ void ExpectBadField(const std::function<void(Json&)>& edit, const std::string& m
 TEST(SurveyJson, BadFieldsAreNamedByTheirPath) {
   ExpectBadField([](Json& j) { j["transponders"][3]["status"] = "maybe"; },
                  "transponders[3].status: unknown status 'maybe' (known: known, ok, poor, "
-                 "unobservable, ambiguous)");
+                 "unobservable, ambiguous, conflicting)");
   ExpectBadField([](Json& j) { j["summary"]["termination"] = "done"; },
                  "summary.termination: unknown termination 'done' (known: converged, "
                  "no_convergence, failure)");

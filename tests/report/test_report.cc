@@ -346,6 +346,28 @@ TEST(Report, ARefusedSurveyOrAPoorTransponderFails) {
   EXPECT_NE(poor_html.find("FAIL: r95 &gt; 0.150"), std::string::npos);
 }
 
+TEST(Report, AConflictingTransponderFailsWithItsSecondPlace) {
+  const Solved& s = seed_site();
+  Survey conflicting = s.survey;
+  for (TransponderResult& t : conflicting.transponders) {
+    if (t.status == TransponderStatus::kOk) {
+      t.status = TransponderStatus::kConflicting;
+      t.x_alt_m = t.x_m + 91.25;
+      t.y_alt_m = t.y_m;
+      break;
+    }
+  }
+  EXPECT_FALSE(report_passes(&conflicting));
+  const std::string html =
+      render_report_html(input_for(s.simulation.drive, s.simulation.site, &conflicting));
+  EXPECT_EQ(verdict_of(html), "FAIL");
+  EXPECT_NE(html.find("conflicting (ranges from two places: moved during the drive, or ids "
+                      "swapped)"),
+            std::string::npos);
+  EXPECT_NE(html.find("FAIL: ranges from two places, also "), std::string::npos);
+  EXPECT_NE(html.find("1 conflicting"), std::string::npos);
+}
+
 TEST(Report, ALongDriveIsThinnedForDrawingOnly) {
   const testing::SyntheticSurvey big = testing::make_synthetic_survey(200000);
   ReportInput input = input_for(big.drive, big.site, &big.survey);

@@ -93,8 +93,8 @@ TEST_F(ReportCli, ABadPreviousTableIsBadInputBeforeTheSolve) {
       solve({"--report", dir_.file("report.html"), "--previous", dir_.file("bad.csv")});
   EXPECT_EQ(bad.exit_code, 2);
   EXPECT_EQ(bad.err, "lprcal: " + dir_.file("bad.csv") +
-                         ":2: field 'status': expected known, ok, poor, unobservable or "
-                         "ambiguous, got 'moved'\n");
+                         ":2: field 'status': expected known, ok, poor, unobservable, "
+                         "ambiguous or conflicting, got 'moved'\n");
   EXPECT_FALSE(exists("table.csv"));
   EXPECT_FALSE(exists("report.html"));
 }

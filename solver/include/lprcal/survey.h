@@ -18,6 +18,11 @@ enum class TransponderStatus {
   // The drive determines it up to its mirror image about the track that saw
   // it (a straight drive): both candidates are reported, neither is surveyed.
   kAmbiguous,
+  // Its ranges agree on two places: it was moved during the drive, or its id
+  // was exchanged with another transponder's. (x_m, y_m) is the place the
+  // solve kept, (x_alt_m, y_alt_m) the one its rejected ranges agree on;
+  // neither is surveyed.
+  kConflicting,
 };
 const char* to_string(TransponderStatus status);
 
@@ -34,8 +39,9 @@ struct TransponderResult {
   int ranges_rejected = 0;
   double rms_residual_m = kNotGiven;
   TransponderStatus status = TransponderStatus::kUnobservable;
-  // kAmbiguous only: the other candidate, the mirror image that fits the
-  // ranges as well as (x_m, y_m). Not given for every other status.
+  // kAmbiguous: the other candidate, the mirror image that fits the ranges
+  // as well as (x_m, y_m). kConflicting: the second place its rejected
+  // ranges agree on. Not given for every other status.
   double x_alt_m = kNotGiven;
   double y_alt_m = kNotGiven;
 };
@@ -105,6 +111,7 @@ struct Summary {
   int transponders_poor = 0;
   int transponders_unobservable = 0;
   int transponders_ambiguous = 0;
+  int transponders_conflicting = 0;
   double residual_rms_m = 0.0;
   double variance_factor = 1.0;  // a-posteriori (sigma0 / range_sigma)^2
   // Cycles with three or more ranges to located transponders that no position
