@@ -26,6 +26,7 @@
 #include "lprcal/error.h"
 #include "lprcal/solve.h"
 #include "lprcal/trajectory.h"
+#include "second_place.h"
 #include "uncertainty.h"
 
 namespace lprcal {
@@ -648,9 +649,18 @@ void check_priors(const Model& model, const Layout& layout, const Site& site,
                    detail);
 }
 
-// The antenna positions of each transponder's used ranges, interpolated at
-// their instants, for the mirror test. The range corrections are taken out
-// so that the anchors carry geometric ranges.
+// The antenna position of a range, interpolated at its instant, with the
+// range corrections taken out so that the anchor carries a geometric range.
+Anchor geometric_anchor(const Model& model, const Values& values, const RangeObs& o) {
+  double range = o.range_m;
+  if (!values.offset.empty()) {
+    range -= values.offset[offset_index(model, o.transponder)];
+  }
+  range /= values.scale;
+  return Anchor{interpolated(values, o), range, o.dz};
+}
+
+// The anchors of each transponder's used ranges, for the mirror test.
 std::vector<TransponderGeometry> geometry_of(const Model& model, const Values& values) {
   std::vector<TransponderGeometry> geometry(model.ids.size());
   for (std::size_t t = 0; t < model.ids.size(); ++t) {
@@ -659,17 +669,53 @@ std::vector<TransponderGeometry> geometry_of(const Model& model, const Values& v
     geometry[t].known = model.held[t];
   }
   for (const RangeObs& o : model.obs) {
-    if (!o.allowed) {
-      continue;
+    if (o.allowed) {
+      geometry[o.transponder].anchors.push_back(geometric_anchor(model, values, o));
     }
-    double range = o.range_m;
-    if (!values.offset.empty()) {
-      range -= values.offset[offset_index(model, o.transponder)];
-    }
-    range /= values.scale;
-    geometry[o.transponder].anchors.push_back(Anchor{interpolated(values, o), range, o.dz});
   }
   return geometry;
+}
+
+// Transponders with a second place of which one of the two places is within
+// `tolerance_m` of one of another's two (its solved place or its second).
+std::vector<char> swapped_pairs(const std::vector<SecondPlace>& places, const Values& values,
+                                double tolerance_m) {
+  std::vector<char> swapped(places.size(), 0);
+  for (std::size_t t = 0; t < places.size(); ++t) {
+    for (std::size_t u = 0; u < places.size() && places[t].found; ++u) {
+      if (u == t || !places[u].found) {
+        continue;
+      }
+      for (const Vec2& a : {values.transponder[t], places[t].point}) {
+        for (const Vec2& b : {values.transponder[u], places[u].point}) {
+          if ((a - b).norm() <= tolerance_m) {
+            swapped[t] = 1;
+          }
+        }
+      }
+    }
+  }
+  return swapped;
+}
+
+// Where each transponder's rejected ranges agree on a second place of their
+// own (second_place.h); none for a fully known one or one not placed.
+std::vector<SecondPlace> second_places_of(const Model& model, const Values& values,
+                                          const std::vector<char>& placed, const Site& site,
+                                          double limit_m) {
+  std::vector<TransponderRanges> ranges(model.ids.size());
+  for (const RangeObs& o : model.obs) {
+    ranges[o.transponder].anchors.push_back(geometric_anchor(model, values, o));
+    ranges[o.transponder].rejected.push_back(o.allowed ? 0 : 1);
+  }
+  std::vector<SecondPlace> places(model.ids.size());
+  for (std::size_t t = 0; t < model.ids.size(); ++t) {
+    if (placed[t] != 0 && model.known_fully[t] == 0) {
+      places[t] = find_second_place(ranges[t], values.transponder[t], site.range_sigma_m, limit_m,
+                                    site.tolerance_m);
+    }
+  }
+  return places;
 }
 
 // Iterations of the joint refinement from a mirror image: one the drive
@@ -1357,6 +1403,15 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
   // the path kinked by metres, transponder 7 lost 48 % and the known 4 35 %,
   // three transponders ok 15-20 m off; the right straight surveys with odometry
   // (seeds 1, 2) lost at most 14 % of any transponder's ranges.
+  // Two transponders whose ids were exchanged during the drive each have two
+  // places, and one of them in common: the path is right, they are marked
+  // conflicting below instead of the survey refused. A second place alone does not excuse a
+  // transponder: a path kinked by metres leaves one too (straight seed 3
+  // with odometry: transponder 7's rejected ranges agree on a place 4.4 m
+  // off, a sixth of them shorter).
+  const std::vector<SecondPlace> second_places =
+      second_places_of(model, values, placed, site, options.reject_sigmas * model.sigma);
+  const std::vector<char> swapped = swapped_pairs(second_places, values, site.tolerance_m);
   std::string refusal;
   {
     constexpr double kMisplacedShare = 0.25;
@@ -1367,8 +1422,9 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     // own rejections are added below.
     for (int t = 0; t < num_t; ++t) {
       const int ranges = used_count[t] + rejected_count[t];
-      const double share =
-          ranges >= kMinRanges ? static_cast<double>(rejected_count[t]) / ranges : 0.0;
+      const double share = ranges >= kMinRanges && swapped[t] == 0
+                               ? static_cast<double>(rejected_count[t]) / ranges
+                               : 0.0;
       if (share > worst_share) {
         worst_share = share;
         worst = t;
@@ -1529,6 +1585,13 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     report("mirror test", 0.95);
     classify_degenerate_geometry(geometry_of(model, values), site,
                                  refinement_from(model, layout, options, values), &survey);
+    std::vector<SecondPlace> conflicting = second_places;
+    for (std::size_t t = 0; t < conflicting.size(); ++t) {
+      const TransponderStatus status = survey.transponders[t].status;
+      conflicting[t].found = conflicting[t].found && (status == TransponderStatus::kOk ||
+                                                      status == TransponderStatus::kPoor);
+    }
+    mark_conflicting(conflicting, &survey);
   }
   summary.total_seconds = seconds_since(started);
   report("done", 1.0);

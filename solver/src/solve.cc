@@ -23,6 +23,7 @@
 #include "range_calibration.h"
 #include "range_series.h"
 #include "reflection_test.h"
+#include "second_place.h"
 #include "start_values.h"
 #include "uncertainty.h"
 #include "unexplained_cycles.h"
@@ -1155,6 +1156,13 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
     };
     internal::classify_degenerate_geometry(problem, site, chosen.state, chosen.allowed,
                                            refine_jointly, &survey);
+    // Ranges from two places (a transponder moved, or ids swapped halfway):
+    // its rejected ranges agree on a second place of their own.
+    internal::mark_conflicting(
+        internal::find_second_places(
+            internal::ranges_by_transponder(problem, chosen.state, chosen.allowed),
+            chosen.state.transponder, site, options.reject_sigmas * site.range_sigma_m, survey),
+        &survey);
   }
   if (!calibration_results.empty()) {
     // Stated at the range sigma; scaled up as the transponders' when the residuals say worse.
