@@ -10,11 +10,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <random>
 #include <set>
 #include <vector>
 
+#include "lprcal/error.h"
 #include "lprcal/simulate.h"
 #include "lprcal/solve.h"
 #include "multilateration.h"
@@ -318,6 +320,33 @@ void move_after_middle(Drive2* d, int id, const Vec2& by) {
       const double error = r.range_m - std::sqrt((before - antenna).squaredNorm() + dz * dz);
       r.range_m = std::sqrt((after - antenna).squaredNorm() + dz * dz) + error;
     }
+  }
+}
+
+TEST(TwoPlaces, AKnownTransponderMovedDuringTheDriveIsNamedInOneLine) {
+  // Transponder 12, both coordinates in the site file, moved by (2, 1) m
+  // after the middle cycle: the survey stood on it for half the drive. It
+  // was reported known, its 71 later ranges rejected without a word.
+  Drive2 d = seed_site(1);
+  const Vec2 by(2.0, 1.0);
+  move_after_middle(&d, 12, by);
+  const TransponderSpec* spec = d.simulation.site.find(12);
+  ASSERT_TRUE(spec != nullptr && spec->x_m && spec->y_m);
+  d.simulation.site.source = "site.toml";
+  try {
+    solve(d.simulation.drive, d.simulation.site, SolveOptions{});
+    FAIL() << "a known transponder at two places was accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.file(), "site.toml");
+    EXPECT_EQ(e.line(), spec->source_line);
+    EXPECT_EQ(e.field(), "transponder.x_m");
+    const std::string what = e.what();
+    EXPECT_NE(what.find("transponder 12: "), std::string::npos) << what;
+    EXPECT_NE(what.find("moved during the drive"), std::string::npos) << what;
+    const Vec2 moved = d.truth.at(12) + by;
+    char place[64];
+    std::snprintf(place, sizeof place, "(%.1f", moved.x());
+    EXPECT_NE(what.find(place), std::string::npos) << what << " does not name " << moved.x();
   }
 }
 

@@ -698,16 +698,22 @@ std::vector<char> swapped_pairs(const std::vector<SecondPlace>& places, const Va
   return swapped;
 }
 
-// Where each transponder's rejected ranges agree on a second place of their
-// own (second_place.h); none for a fully known one or one not placed.
-std::vector<SecondPlace> second_places_of(const Model& model, const Values& values,
-                                          const std::vector<char>& placed, const Site& site,
-                                          double limit_m) {
+// Each transponder's ranges in time order with the residual test's verdict.
+std::vector<TransponderRanges> ranges_of(const Model& model, const Values& values) {
   std::vector<TransponderRanges> ranges(model.ids.size());
   for (const RangeObs& o : model.obs) {
     ranges[o.transponder].anchors.push_back(geometric_anchor(model, values, o));
     ranges[o.transponder].rejected.push_back(o.allowed ? 0 : 1);
   }
+  return ranges;
+}
+
+// Where each transponder's rejected ranges agree on a second place of their
+// own (second_place.h); none for a fully known one or one not placed.
+std::vector<SecondPlace> second_places_of(const Model& model, const Values& values,
+                                          const std::vector<TransponderRanges>& ranges,
+                                          const std::vector<char>& placed, const Site& site,
+                                          double limit_m) {
   std::vector<SecondPlace> places(model.ids.size());
   for (std::size_t t = 0; t < model.ids.size(); ++t) {
     if (placed[t] != 0 && model.known_fully[t] == 0) {
@@ -1409,8 +1415,12 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
   // transponder: a path kinked by metres leaves one too (straight seed 3
   // with odometry: transponder 7's rejected ranges agree on a place 4.4 m
   // off, a sixth of them shorter).
+  const std::vector<TransponderRanges> transponder_ranges = ranges_of(model, values);
+  const double limit = options.reject_sigmas * model.sigma;
+  check_known_at_one_place(transponder_ranges, values.transponder, model.known_fully, model.ids,
+                           site, limit);
   const std::vector<SecondPlace> second_places =
-      second_places_of(model, values, placed, site, options.reject_sigmas * model.sigma);
+      second_places_of(model, values, transponder_ranges, placed, site, limit);
   const std::vector<char> swapped = swapped_pairs(second_places, values, site.tolerance_m);
   std::string refusal;
   {

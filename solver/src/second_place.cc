@@ -3,8 +3,10 @@
 #include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "ambiguity.h"
+#include "lprcal/error.h"
 #include "uncertainty.h"
 
 namespace lprcal::internal {
@@ -191,6 +193,32 @@ std::vector<SecondPlace> find_second_places(const std::vector<TransponderRanges>
     }
   }
   return places;
+}
+
+void check_known_at_one_place(const std::vector<TransponderRanges>& ranges,
+                              const std::vector<Vec2>& known_place,
+                              const std::vector<char>& fully_known, const std::vector<int>& ids,
+                              const Site& site, double limit_m) {
+  for (std::size_t t = 0; t < ranges.size(); ++t) {
+    if (fully_known[t] == 0) {
+      continue;
+    }
+    const SecondPlace place =
+        find_second_place(ranges[t], known_place[t], site.range_sigma_m, limit_m, site.tolerance_m);
+    if (!place.found) {
+      continue;
+    }
+    const TransponderSpec* spec = site.find(ids[t]);
+    char detail[320];
+    std::snprintf(detail, sizeof detail,
+                  "transponder %d: %d of its ranges agree on a second place (%.3f, %.3f), %.3f m "
+                  "from its known one: it was moved during the drive, or its id swapped with "
+                  "another's",
+                  ids[t], place.ranges, place.point.x(), place.point.y(),
+                  (place.point - known_place[t]).norm());
+    throw InputError(site.source.empty() ? "site" : site.source,
+                     spec != nullptr ? spec->source_line : 0, "transponder.x_m", detail);
+  }
 }
 
 int mark_conflicting(const std::vector<SecondPlace>& places, Survey* survey) {

@@ -67,6 +67,16 @@ std::vector<SecondPlace> find_second_places(const std::vector<TransponderRanges>
                                             const std::vector<Vec2>& solved, const Site& site,
                                             double limit_m, const Survey& survey);
 
+// A transponder whose coordinates the site file gives (`known_place`, where
+// `fully_known` is set) and whose rejected ranges agree on a second place
+// stood there for part of the drive only: moved during it, or its id
+// swapped. Throws InputError naming its entry in the site file; `ids` are
+// the transponders' ids, indexed as `ranges`.
+void check_known_at_one_place(const std::vector<TransponderRanges>& ranges,
+                              const std::vector<Vec2>& known_place,
+                              const std::vector<char>& fully_known, const std::vector<int>& ids,
+                              const Site& site, double limit_m);
+
 // Marks each transponder with a second place found `conflicting`, that place
 // in (x_alt_m, y_alt_m), and recounts the summary's statuses. Returns the
 // number marked.

@@ -1158,10 +1158,17 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
                                            refine_jointly, &survey);
     // Ranges from two places (a transponder moved, or ids swapped halfway):
     // its rejected ranges agree on a second place of their own.
+    const std::vector<internal::TransponderRanges> ranges =
+        internal::ranges_by_transponder(problem, chosen.state, chosen.allowed);
+    const double limit = options.reject_sigmas * site.range_sigma_m;
+    std::vector<char> fully_known(problem.num_transponders(), 0);
+    for (int t = 0; t < problem.num_transponders(); ++t) {
+      fully_known[t] = problem.held(t, 0) && problem.held(t, 1) ? 1 : 0;
+    }
+    internal::check_known_at_one_place(ranges, chosen.state.transponder, fully_known,
+                                       problem.transponder_ids, site, limit);
     internal::mark_conflicting(
-        internal::find_second_places(
-            internal::ranges_by_transponder(problem, chosen.state, chosen.allowed),
-            chosen.state.transponder, site, options.reject_sigmas * site.range_sigma_m, survey),
+        internal::find_second_places(ranges, chosen.state.transponder, site, limit, survey),
         &survey);
   }
   if (!calibration_results.empty()) {
