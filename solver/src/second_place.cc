@@ -36,10 +36,6 @@ constexpr double kMinOneSidedSpan = 2.0 * M_PI / 3.0;
 // wall transponder 2 of 516.
 constexpr double kMaxOutOfPlaceShare = 0.05;
 
-}  // namespace
-
-namespace {
-
 // Angle (radians) of the smallest sector about `centre` that holds every anchor.
 double angular_span(const std::vector<Anchor>& anchors, const Vec2& centre) {
   std::vector<double> angles;
