@@ -1595,13 +1595,7 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
     report("mirror test", 0.95);
     classify_degenerate_geometry(geometry_of(model, values), site,
                                  refinement_from(model, layout, options, values), &survey);
-    std::vector<SecondPlace> conflicting = second_places;
-    for (std::size_t t = 0; t < conflicting.size(); ++t) {
-      const TransponderStatus status = survey.transponders[t].status;
-      conflicting[t].found = conflicting[t].found && (status == TransponderStatus::kOk ||
-                                                      status == TransponderStatus::kPoor);
-    }
-    mark_conflicting(conflicting, &survey);
+    mark_conflicting(second_places, &survey);
   }
   summary.total_seconds = seconds_since(started);
   report("done", 1.0);

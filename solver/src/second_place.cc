@@ -36,6 +36,13 @@ constexpr double kMinOneSidedSpan = 2.0 * M_PI / 3.0;
 // wall transponder 2 of 516.
 constexpr double kMaxOutOfPlaceShare = 0.05;
 
+// Only a located row can turn out to be at two places: a known one stops the
+// solve instead (check_known_at_one_place), an ambiguous one's second place
+// is its mirror image.
+bool may_be_conflicting(TransponderStatus status) {
+  return status == TransponderStatus::kOk || status == TransponderStatus::kPoor;
+}
+
 // Angle (radians) of the smallest sector about `centre` that holds every anchor.
 double angular_span(const std::vector<Anchor>& anchors, const Vec2& centre) {
   std::vector<double> angles;
@@ -182,8 +189,7 @@ std::vector<SecondPlace> find_second_places(const std::vector<TransponderRanges>
                                             double limit_m, const Survey& survey) {
   std::vector<SecondPlace> places(ranges.size());
   for (std::size_t t = 0; t < ranges.size() && t < survey.transponders.size(); ++t) {
-    const TransponderStatus status = survey.transponders[t].status;
-    if (status == TransponderStatus::kOk || status == TransponderStatus::kPoor) {
+    if (may_be_conflicting(survey.transponders[t].status)) {
       places[t] =
           find_second_place(ranges[t], solved[t], site.range_sigma_m, limit_m, site.tolerance_m);
     }
@@ -220,10 +226,10 @@ void check_known_at_one_place(const std::vector<TransponderRanges>& ranges,
 int mark_conflicting(const std::vector<SecondPlace>& places, Survey* survey) {
   int marked = 0;
   for (std::size_t t = 0; t < places.size() && t < survey->transponders.size(); ++t) {
-    if (!places[t].found) {
+    TransponderResult& row = survey->transponders[t];
+    if (!places[t].found || !may_be_conflicting(row.status)) {
       continue;
     }
-    TransponderResult& row = survey->transponders[t];
     row.status = TransponderStatus::kConflicting;
     row.x_alt_m = places[t].point.x();
     row.y_alt_m = places[t].point.y();

@@ -77,9 +77,9 @@ void check_known_at_one_place(const std::vector<TransponderRanges>& ranges,
                               const std::vector<char>& fully_known, const std::vector<int>& ids,
                               const Site& site, double limit_m);
 
-// Marks each transponder with a second place found `conflicting`, that place
-// in (x_alt_m, y_alt_m), and recounts the summary's statuses. Returns the
-// number marked.
+// Marks each transponder with a second place found `conflicting` where its
+// row is ok or poor, that place in (x_alt_m, y_alt_m), and recounts the
+// summary's statuses. Returns the number marked.
 int mark_conflicting(const std::vector<SecondPlace>& places, Survey* survey);
 
 }  // namespace lprcal::internal
