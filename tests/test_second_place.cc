@@ -197,19 +197,20 @@ TEST(FindSecondPlace, TooFewRangesSayNothing) {
       internal::find_second_place(all_rejected(few), first, kSigma, kLimit, kTolerance).found);
 }
 
-// End to end on the seed site (20 transponders, 540 cycles, the default
-// effects: 5 % multipath bursts, gross errors, unit errors).
-struct Drive2 {
+// End to end on simulated sites with their default effects (5 % multipath
+// bursts, gross errors, unit errors), mostly the seed site (20 transponders,
+// 540 cycles): the drive, the truth and the true path by cycle.
+struct SimulatedDrive {
   Simulation simulation;
   std::map<int, Vec2> truth;
   std::map<std::int64_t, Vec2> path;
 };
 
-Drive2 simulated(SiteKind kind, int seed) {
+SimulatedDrive simulated(SiteKind kind, int seed) {
   SimulationOptions options;
   options.kind = kind;
   options.seed = static_cast<std::uint64_t>(seed);
-  Drive2 d{simulate(options), {}, {}};
+  SimulatedDrive d{simulate(options), {}, {}};
   for (const TruePosition& t : d.simulation.truth) {
     d.truth[static_cast<int>(t.key)] = Vec2(t.x_m, t.y_m);
   }
@@ -219,7 +220,7 @@ Drive2 simulated(SiteKind kind, int seed) {
   return d;
 }
 
-Drive2 seed_site(int seed) {
+SimulatedDrive seed_site(int seed) {
   return simulated(SiteKind::kSeed, seed);
 }
 
@@ -237,8 +238,8 @@ const TransponderResult& row_of(const Survey& survey, int id) {
   return survey.transponders.front();
 }
 
-// No row reads ok or known with its position beyond the tolerance.
-void expect_no_wrong_ok_row(const Survey& survey, const Drive2& d) {
+// No row reads ok with its position beyond the tolerance.
+void expect_no_wrong_ok_row(const Survey& survey, const SimulatedDrive& d) {
   for (const TransponderResult& row : survey.transponders) {
     if (row.status == TransponderStatus::kOk) {
       const Vec2 truth = d.truth.at(row.id);
@@ -252,7 +253,7 @@ TEST(TwoPlaces, IdsSwappedHalfwayThroughTheDriveAreConflictingNotOk) {
   // Transponders 3 and 7 exchange ids after the middle cycle. Before this
   // test, 3 was reported ok at 7's place, 92 m from its own, with 44 % of its
   // ranges rejected.
-  Drive2 d = seed_site(1);
+  SimulatedDrive d = seed_site(1);
   const std::int64_t middle = middle_cycle(d.simulation.drive);
   for (RangeMeasurement& r : d.simulation.drive.ranges) {
     if (r.cycle > middle && (r.transponder == 3 || r.transponder == 7)) {
@@ -277,7 +278,7 @@ TEST(TwoPlaces, IdsSwappedHalfwayThroughTheDriveAreConflictingNotOk) {
 TEST(TwoPlaces, TwoTranspondersAnsweringWithOneIdAreConflicting) {
   // Transponder 7 programmed with 3's id: both answer as 3 all through the
   // drive (where both answer in one cycle, the unit reports the first).
-  Drive2 d = seed_site(1);
+  SimulatedDrive d = seed_site(1);
   std::vector<RangeMeasurement> ranges;
   std::set<std::int64_t> cycles_with_3;
   for (const RangeMeasurement& r : d.simulation.drive.ranges) {
@@ -309,7 +310,7 @@ TEST(TwoPlaces, TwoTranspondersAnsweringWithOneIdAreConflicting) {
 
 // Transponder `id` moved by (dx, dy) after the middle cycle: its later ranges
 // are measured from the new place, with the noise and reflections they had.
-void move_after_middle(Drive2* d, int id, const Vec2& by) {
+void move_after_middle(SimulatedDrive* d, int id, const Vec2& by) {
   const double dz = d->simulation.site.height_of(id) - d->simulation.site.antenna_height_m;
   const std::int64_t middle = middle_cycle(d->simulation.drive);
   const Vec2 before = d->truth.at(id);
@@ -327,7 +328,7 @@ TEST(TwoPlaces, AKnownTransponderMovedDuringTheDriveIsNamedInOneLine) {
   // Transponder 12, both coordinates in the site file, moved by (2, 1) m
   // after the middle cycle: the survey stood on it for half the drive. It
   // was reported known, its 71 later ranges rejected without a word.
-  Drive2 d = seed_site(1);
+  SimulatedDrive d = seed_site(1);
   const Vec2 by(2.0, 1.0);
   move_after_middle(&d, 12, by);
   const TransponderSpec* spec = d.simulation.site.find(12);
@@ -354,7 +355,7 @@ class MovedTransponder : public ::testing::TestWithParam<std::tuple<int, double>
 
 TEST_P(MovedTransponder, IsConflictingWithBothPlaces) {
   const auto [id, metres] = GetParam();
-  Drive2 d = seed_site(1);
+  SimulatedDrive d = seed_site(1);
   const Vec2 by = metres * Vec2(2.0, 1.0).normalized();
   move_after_middle(&d, id, by);
   const Survey survey = solve(d.simulation.drive, d.simulation.site, SolveOptions{});
@@ -381,7 +382,7 @@ TEST(TwoPlaces, AWallTransponderMovedAwayFromTheWholeDriveIsConflicting) {
   // after the middle cycle: every range the move changed is longer, as a
   // reflection's. It was ok at its first place with 731 of 1 367 ranges
   // rejected; the single switch in time, seen over 163 degrees, tells.
-  Drive2 d = simulated(SiteKind::kHall, 1);
+  SimulatedDrive d = simulated(SiteKind::kHall, 1);
   const Vec2 by(2.0, 1.0);
   move_after_middle(&d, 21, by);
   const Survey survey = solve(d.simulation.drive, d.simulation.site, SolveOptions{});
@@ -446,7 +447,7 @@ TEST(TwoPlaces, IdsSwappedHalfwayThroughAnAsynchronousDriveAreBothConflicting) {
 
 TEST(TwoPlaces, AnUntouchedDriveHasNoConflictingTransponder) {
   for (int seed = 1; seed <= 3; ++seed) {
-    Drive2 d = seed_site(seed);
+    SimulatedDrive d = seed_site(seed);
     const Survey survey = solve(d.simulation.drive, d.simulation.site, SolveOptions{});
     EXPECT_EQ(survey.summary.transponders_conflicting, 0) << "seed " << seed;
   }
