@@ -399,7 +399,8 @@ int run_demo(const SimulateArguments& args) {
   if (compared > 0) {
     std::printf(
         "error against the simulated truth: rms %.4f m, max %.4f m over %d transponders "
-        "(tolerance %.3f m; ambiguous ones not counted, their error is the nearer candidate's)\n",
+        "(tolerance %.3f m; ambiguous and conflicting ones not counted, their error is the "
+        "nearer place's)\n",
         std::sqrt(sum_squares / compared), max_error, compared, simulation.site.tolerance_m);
   }
   return survey.summary.usable() ? kExitOk : kExitNoConvergence;
