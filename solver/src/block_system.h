@@ -47,13 +47,13 @@ struct ActiveSet {
 
 class ReducedSystemSolver;
 
-// Threads kept for the life of a SchurSolver: the per-cycle loops of every LM
-// iteration are split over them without starting a thread each time (a fresh
-// std::thread per reduction made two cores slower than one).
 // The threads to run on for a requested count: 0 is every core; at least 1,
 // at most 64 (SolveOptions::threads' bounds).
 int thread_count(int requested);
 
+// Threads kept for the life of a SchurSolver: the per-cycle loops of every LM
+// iteration are split over them without starting a thread each time (a fresh
+// std::thread per reduction made two cores slower than one).
 class WorkerPool {
  public:
   explicit WorkerPool(int threads);

@@ -1411,10 +1411,10 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
   // (seeds 1, 2) lost at most 14 % of any transponder's ranges.
   // Two transponders whose ids were exchanged during the drive each have two
   // places, and one of them in common: the path is right, they are marked
-  // conflicting below instead of the survey refused. A second place alone does not excuse a
-  // transponder: a path kinked by metres leaves one too (straight seed 3
-  // with odometry: transponder 7's rejected ranges agree on a place 4.4 m
-  // off, a sixth of them shorter).
+  // conflicting below instead of the survey refused. A second place alone
+  // does not excuse a transponder: a path kinked by metres leaves one too
+  // (straight seed 3 with odometry: transponder 7's rejected ranges agree on
+  // a place 4.4 m off, 42 of 282 shorter, just under the fifth).
   const std::vector<TransponderRanges> transponder_ranges = ranges_of(model, values);
   const double limit = options.reject_sigmas * model.sigma;
   check_known_at_one_place(transponder_ranges, values.transponder, model.known_fully, model.ids,

@@ -165,20 +165,22 @@ SecondPlace find_second_place(const TransponderRanges& ranges, const Vec2& first
 
 std::vector<TransponderRanges> ranges_by_transponder(const Problem& problem, const State& state,
                                                      const std::vector<char>& allowed) {
-  std::vector<TransponderRanges> ranges(static_cast<std::size_t>(problem.num_transponders()));
+  std::vector<std::vector<int>> observations(static_cast<std::size_t>(problem.num_transponders()));
   for (int k = 0; k < problem.num_cycles(); ++k) {
     if (state.position_active[k] == 0) {
       continue;
     }
     for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      if (problem.multipath[o] != 0) {
-        continue;
+      if (problem.multipath[o] == 0) {
+        observations[static_cast<std::size_t>(problem.obs[o].transponder)].push_back(o);
       }
-      const Observation& obs = problem.obs[o];
-      TransponderRanges& r = ranges[static_cast<std::size_t>(obs.transponder)];
-      r.anchors.push_back(
-          Anchor{state.position[k], obs.range_m, problem.height_difference[obs.transponder]});
-      r.rejected.push_back(allowed[o] == 0 ? 1 : 0);
+    }
+  }
+  std::vector<TransponderRanges> ranges(observations.size());
+  for (std::size_t t = 0; t < observations.size(); ++t) {
+    ranges[t].anchors = anchors_from_positions(problem, state, observations[t]);
+    for (const int o : observations[t]) {
+      ranges[t].rejected.push_back(allowed[o] == 0 ? 1 : 0);
     }
   }
   return ranges;
