@@ -700,6 +700,15 @@ nlohmann::json Daemon::cmd_calibrate(const nlohmann::json& request) {
                         throw Cancelled();
                       }
                     });
+                {
+                  // The last progress callback is behind us: decide here, under the
+                  // lock cmd_cancel takes, whether a cancel came in time.
+                  const std::lock_guard<std::mutex> lock(job.mutex);
+                  if (job.cancel) {
+                    throw Cancelled();
+                  }
+                  job.finishing = true;
+                }
                 const bool usable = survey.summary.usable();
                 store.finish_calibration(calibration_id, usable ? "done" : "failed",
                                          survey.summary.one_line(), survey_to_json(survey), usable,
@@ -724,7 +733,14 @@ nlohmann::json Daemon::cmd_cancel() {
   if (!job_running() || job_->kind != JobKind::kCalibrate) {
     return ControlServer::error_reply("no calibration is running");
   }
-  job_->cancel = true;
+  {
+    const std::lock_guard<std::mutex> lock(job_->mutex);
+    if (job_->finishing || job_->result) {
+      return ControlServer::error_reply("calibration " + std::to_string(job_->id) +
+                                        " has finished solving: too late to cancel");
+    }
+    job_->cancel = true;
+  }
   return ok_reply();
 }
 

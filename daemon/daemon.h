@@ -47,7 +47,10 @@ class Daemon {
     std::int64_t id = 0;  // calibration or table write
     std::thread thread;
     std::atomic<bool> cancel{false};
-    std::mutex mutex;  // guards stage, fraction, result
+    std::mutex mutex;  // guards finishing, stage, fraction, result
+    // Set, under the mutex, once the job has decided to keep its outcome: a
+    // cancel after that is refused instead of acknowledged and ignored.
+    bool finishing = false;
     std::string stage;
     double fraction = 0.0;
     std::optional<JobResult> result;

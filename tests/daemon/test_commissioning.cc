@@ -10,6 +10,7 @@
 #include <sys/un.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cmath>
 #include <map>
 #include <nlohmann/json.hpp>
@@ -417,6 +418,77 @@ TEST_F(Commissioning, CalibrationCanBeCancelled) {
   // A cancelled calibration leaves nothing to write.
   EXPECT_EQ(client({"write"}).err,
             "lprcal: no finished calibration yet (lprcal calibrate makes one)\n");
+}
+
+// A cancel that is acknowledged must cancel. The solve's last progress
+// callback comes before the outcome is stored, so a cancel between the two
+// used to be answered ok while the calibration still ended done. The cancels
+// here are placed by bisection on the moment a calibration stops being
+// cancellable, so most of them land close to that moment, where the window was.
+TEST_F(Commissioning, CancelIsAcknowledgedOnlyWhenItTakesEffect) {
+  ASSERT_EQ(testing::run_command(
+                {kBin + "/lprcal", "simulate", "--kind", "seed", "--out", dir_.file("seed")})
+                .exit_code,
+            0);
+  use_site(dir_.file("seed/site.toml"));
+  testing::ChildProcess daemon = start_daemon();
+  ASSERT_EQ(client({"import", dir_.file("seed/drive.csv")}).exit_code, 0);
+  const auto finished = [&] {
+    return testing::wait_until([&] { return !status()["job"].value("running", true); },
+                               seconds(60));
+  };
+  // One whole calibration first, for the span to search.
+  const auto begun = std::chrono::steady_clock::now();
+  ASSERT_TRUE(control_request(socket_, {{"cmd", "calibrate"}}).value("ok", false));
+  ASSERT_TRUE(finished());
+  const double whole_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - begun).count();
+  ASSERT_EQ(status()["job"].value("message", "").rfind("cancelled", 0), std::string::npos);
+
+  double early_s = 0.0;
+  double late_s = 1.5 * whole_s;
+  int acknowledged = 0;
+  int refused = 0;
+  for (int probe = 0; probe < 14; ++probe) {
+    // The first probe cancels at once and the second well after the end:
+    // both outcomes are seen before the bisection narrows in.
+    const double delay_s = probe == 0 ? 0.0 : probe == 1 ? late_s : 0.5 * (early_s + late_s);
+    const nlohmann::json started = control_request(socket_, {{"cmd", "calibrate"}});
+    ASSERT_TRUE(started.value("ok", false)) << started.dump();
+    const std::int64_t id = started.value("calibration", 0LL);
+    std::this_thread::sleep_for(std::chrono::duration<double>(delay_s));
+    const nlohmann::json reply = control_request(socket_, {{"cmd", "cancel"}});
+    ASSERT_TRUE(finished());
+    const nlohmann::json job = status()["job"];
+    const nlohmann::json list = control_request(socket_, {{"cmd", "calibrations"}});
+    std::string stored;
+    for (const nlohmann::json& c : list["calibrations"]) {
+      if (c.value("id", 0LL) == id) {
+        stored = c.value("state", "");
+      }
+    }
+    const std::string context = "probe " + std::to_string(probe) + " at " +
+                                std::to_string(delay_s) + " s: cancel replied " + reply.dump() +
+                                ", job " + job.dump() + ", stored " + stored;
+    if (reply.value("ok", false)) {
+      ++acknowledged;
+      EXPECT_EQ(job.value("message", ""), "cancelled") << context;
+      EXPECT_EQ(stored, "cancelled") << context;
+      early_s = delay_s;
+    } else {
+      ++refused;
+      const std::string error = reply.value("error", "");
+      EXPECT_TRUE(error == "calibration " + std::to_string(id) +
+                               " has finished solving: too late to cancel" ||
+                  error == "no calibration is running")
+          << context;
+      EXPECT_EQ(stored, "done") << context;
+      EXPECT_TRUE(job.value("ok", false)) << context;
+      late_s = delay_s;
+    }
+  }
+  EXPECT_GT(acknowledged, 0);
+  EXPECT_GT(refused, 0);
 }
 
 // Type=notify: READY once serving, STATUS with the state, WATCHDOG pings from
