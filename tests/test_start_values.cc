@@ -1,12 +1,15 @@
-// The start values' growth on a site too large to refine whole between rounds.
+// The start values: the growth on a site too large to refine whole between
+// rounds, and the start on a thinned drive for long ones.
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <vector>
 
+#include "lprcal/io.h"
 #include "lprcal/simulate.h"
 #include "problem.h"
 #include "start_values.h"
@@ -52,6 +55,134 @@ TEST(StartValueGrowth, ThePortGrowsByWindowsAndEveryTransponderIsNearTheTruth) {
       "alignment rms %.3f m\n",
       start.windowed_growth_refinements, start.whole_growth_refinements, worst,
       start.alignment.rms_m);
+}
+
+TEST(StartCycleStride, ThinsOnlyDrivesLongerThanTwiceTheTarget) {
+  EXPECT_EQ(start_cycle_stride(20000, 604, 20000), 1) << "the port route in 20 000 cycles";
+  EXPECT_EQ(start_cycle_stride(39999, 30, 20000), 1);
+  EXPECT_EQ(start_cycle_stride(40000, 30, 20000), 2);
+  EXPECT_EQ(start_cycle_stride(200000, 604, 20000), 10) << "the port";
+  // 25 cycles per transponder: the terminal keeps 52 632 of its 10^6.
+  EXPECT_EQ(start_cycle_stride(1000000, 2072, 20000), 19) << "the terminal";
+  EXPECT_EQ(start_cycle_stride(1000000, 2072, 0), 1) << "0: never thin";
+}
+
+std::map<long long, Vec2> by_key(const std::vector<TruePosition>& truth) {
+  std::map<long long, Vec2> points;
+  for (const TruePosition& t : truth) {
+    points[t.key] = Vec2(t.x_m, t.y_m);
+  }
+  return points;
+}
+
+// A start on one cycle in three of the hall drive, the rest placed from the
+// transponders: every transponder and (nearly) every cycle the whole start
+// locates is located, and none far from the truth. A placement that took the
+// wrong neighbour, or the thinned drive's cycles copied to the wrong places,
+// would put cycles metres off.
+TEST(ThinnedStart, TheHallStartedOnEveryThirdCycleLocatesTheWholeDrive) {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 1;
+  const Simulation simulation = simulate(options);
+  const Problem problem = build_problem(simulation.drive, simulation.site);
+  const std::vector<char> allowed(problem.num_obs(), 1);
+  StartOptions whole_options;
+  whole_options.range_sigma_m = simulation.site.range_sigma_m;
+  whole_options.max_start_cycles = 0;
+  State whole_state;
+  const StartResult whole = compute_start_values(problem, allowed, whole_options, &whole_state);
+  ASSERT_TRUE(whole.ok) << whole.message;
+  EXPECT_EQ(whole.start_stride, 1);
+
+  StartOptions thinned_options = whole_options;
+  thinned_options.max_start_cycles = 1000;  // 3 970 cycles, 22 transponders: stride 3
+  State state;
+  const StartResult thinned = compute_start_values(problem, allowed, thinned_options, &state);
+  ASSERT_TRUE(thinned.ok) << thinned.message;
+  EXPECT_EQ(thinned.start_stride, 3);
+  EXPECT_EQ(thinned.transponders_located, whole.transponders_located);
+  EXPECT_GE(thinned.cycles_located, whole.cycles_located - problem.num_cycles() / 100);
+  EXPECT_GT(thinned.placed_cycles, problem.num_cycles() / 2) << "two in three are placed";
+  EXPECT_LT(thinned.alignment.rms_m, 0.1);
+
+  const std::map<long long, Vec2> transponder_truth = by_key(simulation.truth);
+  double worst_transponder = 0.0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (state.transponder_active[t] != 0) {
+      worst_transponder = std::max(
+          worst_transponder,
+          (state.transponder[t] - transponder_truth.at(problem.transponder_ids[t])).norm());
+    }
+  }
+  EXPECT_LT(worst_transponder, 0.1);
+  const std::map<long long, Vec2> trajectory = by_key(simulation.truth_trajectory);
+  std::vector<double> position_errors;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (state.position_active[k] != 0) {
+      position_errors.push_back((state.position[k] - trajectory.at(problem.cycle_ids[k])).norm());
+    }
+  }
+  std::sort(position_errors.begin(), position_errors.end());
+  ASSERT_FALSE(position_errors.empty());
+  int whole_far = 0;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (whole_state.position_active[k] != 0) {
+      whole_far += (whole_state.position[k] - trajectory.at(problem.cycle_ids[k])).norm() > 1.0;
+    }
+  }
+  const int far = static_cast<int>(std::count_if(position_errors.begin(), position_errors.end(),
+                                                 [](double e) { return e > 1.0; }));
+  // The whole start leaves one cycle more than a metre off here; the
+  // screening places such cycles again by consensus.
+  EXPECT_LE(far, std::max(4 * whole_far, problem.num_cycles() / 400))
+      << "cycles more than a metre off; the whole start has " << whole_far;
+  const double p99 = position_errors[position_errors.size() * 99 / 100];
+  EXPECT_LT(p99, 0.3) << "99th percentile of the positions' start error";
+  std::printf(
+      "[figures] hall start on every third cycle: %d of %d cycles located (whole start %d), "
+      "%d placed after it; worst transponder %.3f m, positions p99 %.3f m, %d more than 1 m off "
+      "(whole start %d)\n",
+      thinned.cycles_located, problem.num_cycles(), whole.cycles_located, thinned.placed_cycles,
+      worst_transponder, p99, far, whole_far);
+}
+
+// A transponder left unlocated is found again from the located positions
+// that see it, where the start had it; one seen from too few positions stays
+// unlocated.
+TEST(ThinnedStart, ATransponderTheStartMissedIsLocatedFromThePositions) {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 1;
+  const Simulation simulation = simulate(options);
+  const Problem problem = build_problem(simulation.drive, simulation.site);
+  std::vector<char> allowed(problem.num_obs(), 1);
+  StartOptions start_options;
+  start_options.range_sigma_m = simulation.site.range_sigma_m;
+  State start;
+  ASSERT_TRUE(compute_start_values(problem, allowed, start_options, &start).ok);
+  const int missed = 5;
+  const int rare = 9;
+  ASSERT_NE(start.transponder_active[missed], 0);
+  ASSERT_NE(start.transponder_active[rare], 0);
+  State state = start;
+  for (int t : {missed, rare}) {
+    state.transponder_active[t] = 0;
+    state.transponder[t] = Vec2::Zero();
+  }
+  // The rare one keeps five ranges: one short of the growth's six.
+  int kept = 0;
+  for (int o = 0; o < problem.num_obs(); ++o) {
+    if (problem.obs[o].transponder == rare && state.position_active[problem.obs_cycle[o]] != 0) {
+      allowed[o] = kept < 5 ? 1 : 0;
+      ++kept;
+    }
+  }
+  EXPECT_EQ(
+      locate_transponders_from_positions(problem, allowed, start_options.range_sigma_m, &state), 1);
+  ASSERT_NE(state.transponder_active[missed], 0);
+  EXPECT_LT((state.transponder[missed] - start.transponder[missed]).norm(), 0.05);
+  EXPECT_EQ(state.transponder_active[rare], 0);
 }
 
 }  // namespace

@@ -281,55 +281,6 @@ bool has_priors(const Problem& problem) {
 // final refinement runs to the caller's tolerance from their result.
 constexpr double kScreenFunctionTolerance = 1e-6;
 
-// A warm start inherits the cycles its reconstruction never placed: the
-// blind start leaves a cycle out where too few of its ranges fit, and no later
-// pass that refines the reconstruction places it again (seed site seed 2 with
-// every effect: all 16 cycles its last pass left unexplained, refused at 3 %,
-// were such cycles, most at the end of the drive where bursts of multipath on
-// six transponders overlap; the count of unexplained cycles placed them from
-// their ranges alone, where the reflections agree). Each is
-// placed by the transponders it ranges, from where its neighbours' line puts
-// it or by multilateration alone, whichever more of its ranges agree with;
-// the screening and every test after it then judge it as any other cycle.
-int locate_missing_positions(const Problem& problem, const std::vector<char>& allowed, double sigma,
-                             State* state) {
-  const double inlier_limit = std::max(4.0 * sigma, 0.1);
-  const internal::RobustLoss loss{Loss::kCauchy, std::max(3.0 * sigma, 0.05)};
-  int located_count = 0;
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    if (state->position_active[k] != 0) {
-      continue;
-    }
-    const std::vector<internal::Anchor> anchors =
-        internal::anchors_from_transponders(problem, *state, k, allowed);
-    if (anchors.size() < 3) {
-      continue;
-    }
-    const internal::LocatedPoint located = internal::locate_point(anchors, loss);
-    bool found = located.ok;
-    Vec2 point = located.best.point;
-    int score = found ? internal::consensus_score(anchors, point, inlier_limit) : 0;
-    const internal::NeighbourLine line = internal::fit_neighbour_line(problem, *state, k, false);
-    if (line.fitted) {
-      const internal::PointFit predicted = internal::fit_point(anchors, line.at_cycle, loss);
-      const int predicted_score = internal::consensus_score(anchors, predicted.point, inlier_limit);
-      if (predicted.point.allFinite() && (!found || predicted_score > score)) {
-        found = true;
-        point = predicted.point;
-        score = predicted_score;
-      }
-    }
-    // Three ranges that agree, as a cycle the count of unexplained cycles explains.
-    if (!found || score < 3) {
-      continue;
-    }
-    state->position[k] = point;
-    state->position_active[k] = 1;
-    ++located_count;
-  }
-  return located_count;
-}
-
 // One pass of the pipeline from the start values of `attempt` on.
 struct Attempt {
   State state;
@@ -369,7 +320,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     // A converged reconstruction of an earlier pass, already in the frame of
     // the known coordinates.
     state = *warm_start;
-    locate_missing_positions(problem, allowed, sigma, &state);
+    internal::locate_missing_positions(problem, allowed, sigma, &state);
     start.ok = true;
     start.alignment.rms_m = 0.0;
     start.alignment.other_mirror_rms_m = 1e300;

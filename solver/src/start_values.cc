@@ -602,6 +602,51 @@ namespace {
 // ---------------------------------------------------------------------------
 // Growth.
 
+double weakest_information(const PointFit& fit) {
+  return Eigen::SelfAdjointEigenSolver<Mat2>(fit.information).eigenvalues()(0);
+}
+
+// A transponder located from positions: where, its robust cost and its
+// mirror image's about the line of the positions, and that line.
+struct TransponderFix {
+  Vec2 point = Vec2::Zero();
+  double cost = 0.0;
+  double mirror_cost = 0.0;
+  Line line;
+};
+
+// Locates a transponder from the positions that see it once they pass three
+// tests: six or more, spread along their line, and a cross-range sigma under
+// kMaxTransponderCrossSigma. Seen from a narrow angle only, a transponder is
+// poorly placed across the lines of sight; the growth waits until the drive
+// has seen it from further round.
+constexpr double kMaxTransponderCrossSigma = 0.5;  // metres
+bool locate_transponder(const std::vector<Anchor>& anchors, const RobustLoss& loss, double sigma,
+                        double accept_median, TransponderFix* fix) {
+  if (anchors.size() < 6) {
+    return false;
+  }
+  const Line line = principal_line(anchors);
+  if (line.along_spread < 2.0) {
+    return false;
+  }
+  const LocatedPoint located = locate_point(anchors, loss);
+  if (!located.ok || located.best.median_abs_residual > accept_median) {
+    return false;
+  }
+  const PointFit& best = located.best;
+  const double anchor_sigma = std::max(1.5 * best.median_abs_residual, 3.0 * sigma);
+  if (anchor_sigma / std::sqrt(std::max(weakest_information(best), 1e-12)) >
+      kMaxTransponderCrossSigma) {
+    return false;
+  }
+  fix->point = best.point;
+  fix->cost = best.cost;
+  fix->mirror_cost = located.mirror_cost;
+  fix->line = line;
+  return true;
+}
+
 class Grower {
  public:
   Grower(const Problem& problem, const std::vector<char>& allowed, const StartOptions& options,
@@ -1128,30 +1173,14 @@ class Grower {
 
   bool try_locate_transponder(int t) {
     const std::vector<Anchor> anchors = position_anchors(t);
-    if (anchors.size() < 6) {
+    TransponderFix fix;
+    if (!locate_transponder(anchors, loss_, sigma_, accept_median_, &fix)) {
       return false;
     }
-    const Line line = principal_line(anchors);
-    if (line.along_spread < 2.0) {
-      return false;
-    }
-    const LocatedPoint located = locate_point(anchors, loss_);
-    if (!located.ok || located.best.median_abs_residual > accept_median_) {
-      return false;
-    }
-    const PointFit& best = located.best;
-    const double other_cost = located.mirror_cost;
-    // Seen from a narrow angle only, the transponder is poorly placed across the
-    // lines of sight; wait until the drive has seen it from further round.
-    const double anchor_sigma = std::max(1.5 * best.median_abs_residual, 3.0 * sigma_);
-    if (anchor_sigma / std::sqrt(std::max(weakest_information(best), 1e-12)) >
-        kMaxTransponderCrossSigma) {
-      return false;
-    }
-    state_.transponder[t] = best.point;
+    state_.transponder[t] = fix.point;
     state_.transponder_active[t] = 1;
-    side_uncertain_[t] = side_decided(line, best.cost, other_cost) ? 0 : 1;
-    side_line_[t] = line;
+    side_uncertain_[t] = side_decided(fix.line, fix.cost, fix.mirror_cost) ? 0 : 1;
+    side_line_[t] = fix.line;
     anchors_at_check_[t] = static_cast<int>(anchors.size());
     return true;
   }
@@ -1159,11 +1188,6 @@ class Grower {
   // Positions from lines of sight crossing at less than about 30 degrees drift
   // along the bisector; they are left for a later round with more transponders.
   static constexpr double kMinPositionInformation = 0.13;
-  static constexpr double kMaxTransponderCrossSigma = 0.5;  // metres
-
-  static double weakest_information(const PointFit& fit) {
-    return Eigen::SelfAdjointEigenSolver<Mat2>(fit.information).eigenvalues()(0);
-  }
 
   // The side of a transponder is decided by how far the positions that see it
   // stray from a straight line. Positions located from transponders ahead and
@@ -1629,8 +1653,156 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state) {
   return alignment;
 }
 
-StartResult compute_start_values(const Problem& problem, const std::vector<char>& obs_allowed,
-                                 const StartOptions& options, State* state, BlockCachePtr* cache) {
+// A warm start inherits the cycles its reconstruction never placed: the
+// blind start leaves a cycle out where too few of its ranges fit, and no later
+// pass that refines the reconstruction places it again (seed site seed 2 with
+// every effect: all 16 cycles its last pass left unexplained, refused at 3 %,
+// were such cycles, most at the end of the drive where bursts of multipath on
+// six transponders overlap; the count of unexplained cycles placed them from
+// their ranges alone, where the reflections agree). Each is
+// placed by the transponders it ranges, from where its neighbours' line puts
+// it or by multilateration alone, whichever more of its ranges agree with;
+// the screening and every test after it then judge it as any other cycle.
+int locate_missing_positions(const Problem& problem, const std::vector<char>& allowed, double sigma,
+                             State* state, bool prediction_first) {
+  const double inlier_limit = std::max(4.0 * sigma, 0.1);
+  const RobustLoss loss{Loss::kCauchy, std::max(3.0 * sigma, 0.05)};
+  int located_count = 0;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (state->position_active[k] != 0) {
+      continue;
+    }
+    const std::vector<Anchor> anchors = anchors_from_transponders(problem, *state, k, allowed);
+    if (anchors.size() < 3) {
+      continue;
+    }
+    const NeighbourLine line = fit_neighbour_line(problem, *state, k, false);
+    PointFit predicted;
+    int predicted_score = -1;
+    if (line.fitted) {
+      predicted = fit_point(anchors, line.at_cycle, loss);
+      if (predicted.point.allFinite()) {
+        predicted_score = consensus_score(anchors, predicted.point, inlier_limit);
+      }
+    }
+    bool found = false;
+    Vec2 point = Vec2::Zero();
+    int score = 0;
+    if (!prediction_first || predicted_score < static_cast<int>(anchors.size())) {
+      const LocatedPoint located = locate_point(anchors, loss);
+      if (located.ok) {
+        found = true;
+        point = located.best.point;
+        score = consensus_score(anchors, point, inlier_limit);
+      }
+    }
+    if (predicted_score >= 0 && (!found || predicted_score > score)) {
+      found = true;
+      point = predicted.point;
+      score = predicted_score;
+    }
+    // Three ranges that agree, as a cycle the count of unexplained cycles explains.
+    if (!found || score < 3) {
+      continue;
+    }
+    state->position[k] = point;
+    state->position_active[k] = 1;
+    ++located_count;
+  }
+  return located_count;
+}
+
+int locate_transponders_from_positions(const Problem& problem, const std::vector<char>& allowed,
+                                       double sigma, State* state) {
+  const RobustLoss loss{Loss::kCauchy, std::max(3.0 * sigma, 0.1)};
+  const double accept_median = std::max(5.0 * sigma, 0.15);
+  const Visibility visibility = build_visibility(problem, allowed);
+  int located = 0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (state->transponder_active[t] != 0) {
+      continue;
+    }
+    TransponderFix fix;
+    if (locate_transponder(anchors_from_positions(problem, *state, visibility.by_transponder[t]),
+                           loss, sigma, accept_median, &fix)) {
+      state->transponder[t] = fix.point;
+      state->transponder_active[t] = 1;
+      ++located;
+    }
+  }
+  return located;
+}
+
+int start_cycle_stride(int cycles, int transponders, int max_start_cycles) {
+  if (max_start_cycles <= 0) {
+    return 1;
+  }
+  const long long target = std::max<long long>(
+      max_start_cycles, static_cast<long long>(kStartCyclesPerTransponder) * transponders);
+  return static_cast<int>(std::max<long long>(1, cycles / target));
+}
+
+namespace {
+
+// A drive of one cycle in `stride`, with the transponders of the whole.
+struct ThinnedDrive {
+  Problem problem;
+  std::vector<char> allowed;
+  std::vector<int> cycle;  // thinned cycle index -> the whole drive's
+};
+
+// From each stretch of `stride` cycles the one with the most usable ranges,
+// so that thinning does not pick the one cycle of a stretch that saw little.
+ThinnedDrive thin_drive(const Problem& whole, const std::vector<char>& allowed, int stride) {
+  ThinnedDrive thinned;
+  Problem& p = thinned.problem;
+  p.transponder_ids = whole.transponder_ids;
+  p.height_difference = whole.height_difference;
+  p.fixed = whole.fixed;
+  p.known = whole.known;
+  p.prior_weight = whole.prior_weight;
+  p.drive_names = whole.drive_names;
+  p.flagged_by_unit = whole.flagged_by_unit;
+  const auto usable = [&](int k) {
+    int count = 0;
+    for (int o = whole.cycle_begin[k]; o < whole.cycle_begin[k + 1]; ++o) {
+      count += allowed[o] != 0 ? 1 : 0;
+    }
+    return count;
+  };
+  p.cycle_begin.push_back(0);
+  for (int first = 0; first < whole.num_cycles(); first += stride) {
+    const int end = std::min(first + stride, whole.num_cycles());
+    int chosen = first;
+    int chosen_count = usable(first);
+    for (int k = first + 1; k < end; ++k) {
+      const int count = usable(k);
+      if (count > chosen_count) {
+        chosen = k;
+        chosen_count = count;
+      }
+    }
+    const int index = p.num_cycles();
+    thinned.cycle.push_back(chosen);
+    p.cycle_ids.push_back(whole.cycle_ids[chosen]);
+    p.cycle_time.push_back(whole.cycle_time[chosen]);
+    if (!whole.cycle_drive.empty()) {
+      p.cycle_drive.push_back(whole.cycle_drive[chosen]);
+    }
+    for (int o = whole.cycle_begin[chosen]; o < whole.cycle_begin[chosen + 1]; ++o) {
+      p.obs.push_back(whole.obs[o]);
+      p.obs_cycle.push_back(index);
+      p.multipath.push_back(whole.multipath.empty() ? 0 : whole.multipath[o]);
+      thinned.allowed.push_back(allowed[o]);
+    }
+    p.cycle_begin.push_back(p.num_obs());
+  }
+  return thinned;
+}
+
+// The start proper: grown on `problem` as it is, then aligned.
+StartResult start_and_align(const Problem& problem, const std::vector<char>& obs_allowed,
+                            const StartOptions& options, State* state, BlockCachePtr* cache) {
   state->resize(problem);
   Grower grower(problem, obs_allowed, options, state);
   StartResult result = grower.run(options.attempt, cache);
@@ -1670,6 +1842,44 @@ StartResult compute_start_values(const Problem& problem, const std::vector<char>
         "coordinates to fix the frame (not located: " +
         missing + ")";
   }
+  return result;
+}
+
+}  // namespace
+
+StartResult compute_start_values(const Problem& problem, const std::vector<char>& obs_allowed,
+                                 const StartOptions& options, State* state, BlockCachePtr* cache) {
+  const int stride = start_cycle_stride(problem.num_cycles(), problem.num_transponders(),
+                                        options.max_start_cycles);
+  if (stride <= 1) {
+    return start_and_align(problem, obs_allowed, options, state, cache);
+  }
+  const ThinnedDrive thinned = thin_drive(problem, obs_allowed, stride);
+  State thinned_state;
+  StartResult result =
+      start_and_align(thinned.problem, thinned.allowed, options, &thinned_state, cache);
+  result.start_stride = stride;
+  state->resize(problem);
+  state->transponder = thinned_state.transponder;
+  state->transponder_active = thinned_state.transponder_active;
+  for (std::size_t j = 0; j < thinned.cycle.size(); ++j) {
+    state->position[thinned.cycle[j]] = thinned_state.position[j];
+    state->position_active[thinned.cycle[j]] = thinned_state.position_active[j];
+  }
+  if (!result.ok) {
+    return result;
+  }
+  const double sigma = options.range_sigma_m;
+  result.placed_cycles = locate_missing_positions(problem, obs_allowed, sigma, state, true);
+  result.placed_transponders =
+      locate_transponders_from_positions(problem, obs_allowed, sigma, state);
+  if (result.placed_transponders > 0) {
+    result.placed_cycles += locate_missing_positions(problem, obs_allowed, sigma, state, true);
+  }
+  result.transponders_located = static_cast<int>(
+      std::count(state->transponder_active.begin(), state->transponder_active.end(), 1));
+  result.cycles_located =
+      static_cast<int>(std::count(state->position_active.begin(), state->position_active.end(), 1));
   return result;
 }
 

@@ -22,7 +22,22 @@ struct StartOptions {
   // shares no transponder with it, and so on. A retry after an inconsistent
   // result starts elsewhere in the drive.
   int attempt = 0;
+  // Long drives are started on a thinned drive: one cycle in `stride`, the
+  // one with the most ranges of its stretch, so that the start sees about
+  // max(max_start_cycles, kStartCyclesPerTransponder x transponders) cycles;
+  // every other cycle is then placed from the transponders it ranges. The
+  // start's growth costs about the located drive times its rounds, the
+  // placement one fit per cycle. 0: never thin.
+  int max_start_cycles = 20000;
 };
+
+// Cycles per transponder a thinned start keeps at least: the container
+// terminal's route in 50 000 cycles (24 per transponder) started and
+// surveyed every transponder (docs/performance.md).
+constexpr int kStartCyclesPerTransponder = 25;
+
+// 1 where the drive is short enough to start on whole, else the stride.
+int start_cycle_stride(int cycles, int transponders, int max_start_cycles);
 
 // Solved blocks, kept between attempts on the same problem.
 struct BlockCache;
@@ -66,6 +81,11 @@ struct StartResult {
   // round changed), or over the whole located drive.
   int windowed_growth_refinements = 0;
   int whole_growth_refinements = 0;
+  // 1, or the stride of the thinned drive the start ran on; then the
+  // transponders and cycles the placement after it added.
+  int start_stride = 1;
+  int placed_cycles = 0;
+  int placed_transponders = 0;
   // Transponders with a known coordinate whose side the growth left
   // undecided, with the other side's fit (in the start's own frame): the
   // known coordinates choose between the two.
@@ -75,6 +95,22 @@ struct StartResult {
 StartResult compute_start_values(const Problem& problem, const std::vector<char>& obs_allowed,
                                  const StartOptions& options, State* state,
                                  BlockCachePtr* cache = nullptr);
+
+// Places every cycle not yet located from the located transponders it
+// ranges, from where its neighbours' line puts it or by multilateration
+// alone, whichever more of its ranges agree with (three at least). With
+// `prediction_first`, a cycle whose every range agrees with the neighbours'
+// line is placed there without the multilateration: the cycles between a
+// thinned start's, whose neighbours are a cycle away. Returns the number placed.
+int locate_missing_positions(const Problem& problem, const std::vector<char>& allowed, double sigma,
+                             State* state, bool prediction_first = false);
+
+// Locates each transponder not yet located from every located position that
+// sees it, by the growth's own test (six positions or more, spread along
+// their line, a cross-range sigma under 0.5 m): after a thinned start, those
+// its cycles saw too rarely. Returns the number located.
+int locate_transponders_from_positions(const Problem& problem, const std::vector<char>& allowed,
+                                       double sigma, State* state);
 
 // Mirror test: each free transponder is re-fitted (positions held) from its
 // mirror image about the line of the positions that see it; kept where that
