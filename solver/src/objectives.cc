@@ -44,6 +44,79 @@ double RangeObjective::cost(const State& state, const ActiveSet& active) const {
   return 0.5 * (total + prior_cost(problem_, state, active));
 }
 
+namespace {
+
+// 1/2 sum rho of cycle k's used ranges at `position`, the transponders of `state`.
+double cycle_cost(const Problem& problem, const RobustLoss& loss, const State& state,
+                  const ActiveSet& active, int k, const Vec2& position) {
+  RhoSum total(loss);
+  for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+    if (active.obs_used[o] == 0) {
+      continue;
+    }
+    const Observation& obs = problem.obs[o];
+    const Vec2 d = state.transponder[obs.transponder] - position;
+    const double dz = problem.height_difference[obs.transponder];
+    total.add_residual(std::sqrt(d.squaredNorm() + dz * dz) - obs.range_m);
+  }
+  return 0.5 * total.total();
+}
+
+}  // namespace
+
+void RangeObjective::settle_positions(State* state, const ActiveSet& active,
+                                      const std::vector<Vec2>& dB, double min_step_m) const {
+  constexpr int kSteps = 4;
+  constexpr int kHalvings = 6;
+  // Safeguarded Gauss-Newton from `position`.
+  const auto settle = [&](int k, Vec2* position) {
+    double cost = cycle_cost(problem_, loss_, *state, active, k, *position);
+    for (int step = 0; step < kSteps; ++step) {
+      Mat2 normal = Mat2::Zero();
+      Vec2 gradient = Vec2::Zero();
+      for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+        if (active.obs_used[o] == 0) {
+          continue;
+        }
+        const Observation& obs = problem_.obs[o];
+        const Vec2 d = state->transponder[obs.transponder] - *position;
+        const double dz = problem_.height_difference[obs.transponder];
+        const double range = std::sqrt(d.squaredNorm() + dz * dz);
+        const double e = range - obs.range_m;
+        const double w = loss_.residual_weight(e);
+        const Vec2 u = d / std::max(range, 1e-9);
+        normal += w * u * u.transpose();
+        gradient -= w * e * u;
+      }
+      Vec2 move;
+      if (!solve_spd(normal, -gradient, &move)) {
+        break;
+      }
+      bool lowered = false;
+      for (int halving = 0; halving < kHalvings && !lowered; ++halving, move *= 0.5) {
+        const Vec2 trial = *position + move;
+        const double trial_cost = cycle_cost(problem_, loss_, *state, active, k, trial);
+        if (trial_cost < cost) {
+          *position = trial;
+          cost = trial_cost;
+          lowered = true;
+        }
+      }
+      if (!lowered || move.norm() < 1e-7) {
+        break;
+      }
+    }
+  };
+  split_over(workers_, static_cast<int>(dB.size()), [&](int, int begin, int end) {
+    for (int k = begin; k < end; ++k) {
+      if (active.position_active[k] == 0 || !(dB[k].norm() > min_step_m)) {
+        continue;
+      }
+      settle(k, &state->position[k]);
+    }
+  });
+}
+
 // Priors are Gaussian, not robust: a prior the ranges contradict must pull
 // visibly (and be named by the known-coordinate check), not be quietly
 // down-weighted into the loss's tail.
