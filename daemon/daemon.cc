@@ -478,6 +478,10 @@ void Daemon::on_job_done() {
 }
 
 nlohmann::json Daemon::handle(const nlohmann::json& request, const ControlPeer&) {
+  // A job's thread stores its result before the loop hears of it: a request
+  // in between would see the job finished and the daemon still in the state
+  // the job was to end. Taken in first, no reply sees it half finished.
+  on_job_done();
   const std::string cmd = request["cmd"].get<std::string>();
   if (cmd == "status") {
     return cmd_status();
@@ -553,10 +557,12 @@ nlohmann::json Daemon::cmd_status() const {
     const std::lock_guard<std::mutex> lock(job_->mutex);
     nlohmann::json job = {{"kind", job_name(static_cast<int>(job_->kind))},
                           {"id", job_->id},
-                          {"running", !job_->result.has_value()},
+                          {"running", !job_done_},
                           {"stage", job_->stage},
                           {"fraction", job_->fraction}};
-    if (job_->result) {
+    // Finished once the loop has taken the result in (on_job_done), not as
+    // soon as the thread has stored it: the state changes with the former.
+    if (job_done_ && job_->result) {
       job["ok"] = job_->result->ok;
       job["message"] = job_->result->message;
       job["data"] = job_->result->data;

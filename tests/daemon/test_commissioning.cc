@@ -491,6 +491,35 @@ TEST_F(Commissioning, CancelIsAcknowledgedOnlyWhenItTakesEffect) {
   EXPECT_GT(refused, 0);
 }
 
+// A status reply never shows a job finished while the state it ended in is
+// not yet taken: the job's thread stores its result before the event loop
+// learns of it, and a status in between said "not running" with the state
+// still "calibrating" (and a cancel then was neither refused as "no
+// calibration is running" nor effective).
+TEST_F(Commissioning, StatusNeverShowsAJobHalfFinished) {
+  ASSERT_EQ(testing::run_command(
+                {kBin + "/lprcal", "simulate", "--kind", "seed", "--out", dir_.file("seed")})
+                .exit_code,
+            0);
+  use_site(dir_.file("seed/site.toml"));
+  testing::ChildProcess daemon = start_daemon();
+  ASSERT_EQ(client({"import", dir_.file("seed/drive.csv")}).exit_code, 0);
+  int polls = 0;
+  for (int calibration = 0; calibration < 10; ++calibration) {
+    ASSERT_TRUE(control_request(socket_, {{"cmd", "calibrate"}}).value("ok", false));
+    for (;;) {
+      const nlohmann::json s = status();
+      ++polls;
+      if (!s["job"].value("running", true)) {
+        ASSERT_EQ(s.value("state", ""), "calibrated") << "poll " << polls << ": " << s.dump();
+        break;
+      }
+      ASSERT_EQ(s.value("state", ""), "calibrating") << s.dump();
+    }
+  }
+  RecordProperty("polls", polls);
+}
+
 // Type=notify: READY once serving, STATUS with the state, WATCHDOG pings from
 // the loop at half WatchdogSec, STOPPING on SIGTERM, through NOTIFY_SOCKET
 // as systemd provides it.
