@@ -741,6 +741,42 @@ std::vector<Anchor> anchors_for(const Vec2& point, const std::vector<Vec2>& poin
   return anchors;
 }
 
+// A cycle ranging a row of transponders from nearly in line with it is not
+// fixed across the row; one whose lines of sight cross is. Only the allowed
+// ranges to located transponders count.
+TEST(MultilaterationTest, LinesOfSightCrossOnlyWhereTheyFixTheCycle) {
+  Problem problem;
+  problem.transponder_ids = {1, 2, 3, 4};
+  problem.height_difference = {0.5, 0.5, 0.5, 0.5};
+  problem.fixed.assign(4, {false, false});
+  problem.known.assign(4, Vec2::Zero());
+  problem.prior_weight.assign(4, {0.0, 0.0});
+  problem.cycle_ids = {0};
+  problem.cycle_time = {0.0};
+  problem.cycle_begin = {0, 4};
+  for (int t = 0; t < 4; ++t) {
+    problem.obs.push_back(Observation{t, 10.0, t});
+    problem.obs_cycle.push_back(0);
+  }
+  problem.multipath.assign(4, 0);
+  State state;
+  state.resize(problem);
+  state.position[0] = Vec2(0.0, 0.0);
+  // A row along x, 0.1 m off the cycle's line, and one transponder across.
+  state.transponder = {Vec2(20.0, 0.1), Vec2(40.0, 0.1), Vec2(60.0, 0.1), Vec2(0.0, 30.0)};
+  state.transponder_active = {1, 1, 1, 1};
+  const std::vector<char> row_only = {1, 1, 1, 0};
+  EXPECT_FALSE(lines_of_sight_cross(problem, row_only, state, 0));
+  const std::vector<char> all = {1, 1, 1, 1};
+  EXPECT_TRUE(lines_of_sight_cross(problem, all, state, 0));
+  state.transponder_active[3] = 0;
+  EXPECT_FALSE(lines_of_sight_cross(problem, all, state, 0)) << "an unlocated transponder";
+  // The row seen from 10 m beside it: the lines of sight fan out.
+  state.transponder_active[3] = 1;
+  state.position[0] = Vec2(40.0, -10.0);
+  EXPECT_TRUE(lines_of_sight_cross(problem, row_only, state, 0));
+}
+
 TEST(MultilaterationTest, LinearFixIsExactForNoiseFreeAnchors) {
   const Vec2 truth(12.3, -4.5);
   const std::vector<Anchor> anchors = anchors_for(

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -119,6 +120,20 @@ TEST(PlaceCyclesOneSided, TakesTheReflectionOutAndLeavesCleanCyclesAlone) {
     EXPECT_EQ(split_allowed, serial_allowed);
     EXPECT_EQ(split_state.position, serial_state.position);
   }
+  // Left out by `only`, a reflected cycle is not tested: it stays where it is.
+  {
+    std::vector<char> only(static_cast<std::size_t>(problem.num_cycles()), 1);
+    for (int k : reflected_cycles) {
+      only[k] = 0;
+    }
+    std::vector<char> only_allowed = allowed;
+    internal::State only_state = state;
+    internal::place_cycles_one_sided(problem, reflection, &only_allowed, &only_state, &only);
+    for (int k : reflected_cycles) {
+      EXPECT_EQ(only_state.position[k], state.position[k]) << k;
+      EXPECT_NE(only_allowed[problem.cycle_begin[k]], 0) << k;
+    }
+  }
   internal::place_cycles_one_sided(problem, reflection, &allowed, &state);
   int placed_back = 0;
   for (int k : reflected_cycles) {
@@ -132,6 +147,64 @@ TEST(PlaceCyclesOneSided, TakesTheReflectionOutAndLeavesCleanCyclesAlone) {
   }
   EXPECT_GE(placed_back, static_cast<int>(0.95 * static_cast<double>(reflected_cycles.size())))
       << "of " << reflected_cycles.size();
+}
+
+// After a screening only what it changed is tested again: a cycle moved by
+// more than the tolerance, or whose used ranges changed, with its three
+// located neighbours each side; every cycle ranging a transponder that moved.
+// Moves within the tolerance change nothing.
+TEST(CyclesToTestAgain, AreWhatChangedAndTheirNeighbours) {
+  SimulationOptions options;
+  options.kind = SiteKind::kSeed;
+  options.seed = 1;
+  const Simulation simulation = simulate(options);
+  const internal::Problem problem = internal::build_problem(simulation.drive, simulation.site);
+  const internal::State before = testing::true_state(problem, simulation);
+  const std::vector<char> allowed_before(problem.num_obs(), 1);
+  const double tolerance = 0.003;
+  const auto count = [](const std::vector<char>& flags) {
+    return static_cast<int>(std::count(flags.begin(), flags.end(), 1));
+  };
+
+  internal::State after = before;
+  for (internal::Vec2& position : after.position) {
+    position += internal::Vec2(0.002, -0.001);  // within the tolerance
+  }
+  for (internal::Vec2& transponder : after.transponder) {
+    transponder += internal::Vec2(-0.001, 0.002);
+  }
+  EXPECT_EQ(count(internal::cycles_to_test_again(problem, before, allowed_before, after,
+                                                 allowed_before, tolerance)),
+            0);
+
+  const int moved_cycle = 200;
+  after.position[moved_cycle] += internal::Vec2(0.01, 0.0);
+  std::vector<char> again = internal::cycles_to_test_again(problem, before, allowed_before, after,
+                                                           allowed_before, tolerance);
+  EXPECT_EQ(count(again), 7);
+  for (int k = moved_cycle - 3; k <= moved_cycle + 3; ++k) {
+    EXPECT_EQ(again[k], 1) << k;
+  }
+
+  std::vector<char> allowed_after = allowed_before;
+  const int rejected_cycle = 400;
+  allowed_after[problem.cycle_begin[rejected_cycle]] = 0;
+  again = internal::cycles_to_test_again(problem, before, allowed_before, after, allowed_after,
+                                         tolerance);
+  EXPECT_EQ(count(again), 14);
+  EXPECT_EQ(again[rejected_cycle], 1);
+
+  const int moved_transponder = 3;
+  after.transponder[moved_transponder] += internal::Vec2(0.0, 0.05);
+  again = internal::cycles_to_test_again(problem, before, allowed_before, after, allowed_after,
+                                         tolerance);
+  for (int o = 0; o < problem.num_obs(); ++o) {
+    if (problem.obs[o].transponder == moved_transponder) {
+      EXPECT_EQ(again[problem.obs_cycle[o]], 1) << o;
+    }
+  }
+  EXPECT_GT(count(again), 14);
+  EXPECT_LT(count(again), problem.num_cycles());
 }
 
 }  // namespace

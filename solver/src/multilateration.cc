@@ -49,6 +49,25 @@ std::vector<Anchor> anchors_from_transponders(const Problem& problem, const Stat
   return anchors;
 }
 
+bool lines_of_sight_cross(const Problem& problem, const std::vector<char>& allowed,
+                          const State& state, int k) {
+  Mat2 information = Mat2::Zero();
+  for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+    const int t = problem.obs[o].transponder;
+    if (allowed[o] != 0 && state.transponder_active[t] != 0) {
+      const Vec2 d = state.transponder[t] - state.position[k];
+      const double dz = problem.height_difference[t];
+      const Vec2 u = d / std::max(std::sqrt(d.squaredNorm() + dz * dz), 1e-9);
+      information += u * u.transpose();
+    }
+  }
+  // The smaller eigenvalue of a symmetric 2 x 2.
+  const double mean = 0.5 * (information(0, 0) + information(1, 1));
+  const double half_gap =
+      std::hypot(0.5 * (information(0, 0) - information(1, 1)), information(0, 1));
+  return mean - half_gap >= kMinCycleInformation;
+}
+
 std::vector<Anchor> anchors_from_positions(const Problem& problem, const State& state,
                                            const std::vector<int>& observations) {
   std::vector<Anchor> anchors;

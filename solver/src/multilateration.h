@@ -27,6 +27,18 @@ std::vector<Anchor> anchors_from_transponders(const Problem& problem, const Stat
 std::vector<Anchor> anchors_from_positions(const Problem& problem, const State& state,
                                            const std::vector<int>& observations);
 
+// Whether the lines of sight of cycle k's allowed ranges to located
+// transponders cross enough to fix it: the weaker eigenvalue of sum u u^T (u
+// the unit line of sight) must be kMinCycleInformation or more, a sigma
+// across that direction under 32 range sigmas. Ranging a row of transponders
+// from nearly in line with it, the full port's cycle 153565 was fixed to
+// 6.5 m across (2e-5): it wandered 0.4-0.9 m along its valley each iteration
+// and held the drive's refinements a dozen iterations after the rest had
+// settled (docs/performance.md).
+constexpr double kMinCycleInformation = 1e-3;
+bool lines_of_sight_cross(const Problem& problem, const std::vector<char>& allowed,
+                          const State& state, int k);
+
 struct Line {
   Vec2 centre = Vec2::Zero();
   Vec2 direction = Vec2::UnitX();

@@ -73,7 +73,8 @@ Vec2 predicted_by_neighbours(const Problem& problem, const State& state, int k) 
 }  // namespace
 
 int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& options,
-                           std::vector<char>* allowed, State* state) {
+                           std::vector<char>* allowed, State* state,
+                           const std::vector<char>* only) {
   const double sigma = options.sigma_m;
   auto score_of = [&](const std::vector<Ranged>& ranged, const Vec2& point) {
     double score = 0.0;
@@ -124,7 +125,7 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
     std::vector<char> use;
     int& moved = moved_by[static_cast<std::size_t>(worker)];
     for (int k = first; k < last; ++k) {
-      if (state->position_active[k] == 0) {
+      if (state->position_active[k] == 0 || (only != nullptr && (*only)[k] == 0)) {
         continue;
       }
       ranged.clear();
@@ -224,6 +225,47 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
     moved += count;
   }
   return moved;
+}
+
+std::vector<char> cycles_to_test_again(const Problem& problem, const State& before,
+                                       const std::vector<char>& allowed_before, const State& after,
+                                       const std::vector<char>& allowed_after, double tolerance_m) {
+  const auto moved = [&](const Vec2& a, const Vec2& b) { return !((a - b).norm() <= tolerance_m); };
+  std::vector<char> transponder_moved(static_cast<std::size_t>(problem.num_transponders()), 0);
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    transponder_moved[t] = before.transponder_active[t] != after.transponder_active[t] ||
+                                   moved(before.transponder[t], after.transponder[t])
+                               ? 1
+                               : 0;
+  }
+  std::vector<char> changed(static_cast<std::size_t>(problem.num_cycles()), 0);
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    bool differs = before.position_active[k] != after.position_active[k] ||
+                   moved(before.position[k], after.position[k]);
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1] && !differs; ++o) {
+      differs = allowed_before[o] != allowed_after[o] ||
+                transponder_moved[problem.obs[o].transponder] != 0;
+    }
+    changed[k] = differs ? 1 : 0;
+  }
+  // fit_neighbour_line takes up to three located neighbours each side.
+  constexpr int kNeighbours = 3;
+  std::vector<char> again = changed;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (changed[k] == 0) {
+      continue;
+    }
+    for (int side : {-1, 1}) {
+      for (int j = k + side, found = 0; j >= 0 && j < problem.num_cycles() && found < kNeighbours;
+           j += side) {
+        if (after.position_active[j] != 0) {
+          again[j] = 1;
+          ++found;
+        }
+      }
+    }
+  }
+  return again;
 }
 
 }  // namespace lprcal::internal

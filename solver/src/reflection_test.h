@@ -34,8 +34,18 @@ struct ReflectionTestOptions {
 // (under the one-sided score, by more than min_gain) and sets `allowed` of
 // that cycle to the ranges the new placement explains. The transponders stay
 // where `state` has them; the multipath ranges of the series filter never
-// enter. Returns the number of cycles moved.
+// enter. With `only`, the cycles k with (*only)[k] == 0 are left untested.
+// Returns the number of cycles moved.
 int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& options,
-                           std::vector<char>* allowed, State* state);
+                           std::vector<char>* allowed, State* state,
+                           const std::vector<char>* only = nullptr);
+
+// The cycles whose test could come out otherwise than last time: those whose
+// placement or used ranges changed from `before` to `after`, or one of whose
+// transponders moved, by more than `tolerance_m`; and the three located
+// neighbours each side of each, whose prediction of it the test compares.
+std::vector<char> cycles_to_test_again(const Problem& problem, const State& before,
+                                       const std::vector<char>& allowed_before, const State& after,
+                                       const std::vector<char>& allowed_after, double tolerance_m);
 
 }  // namespace lprcal::internal

@@ -160,8 +160,9 @@ int reject_outliers(const Problem& problem, const State& state, double sigma, do
 
 // Unknowns left with too few ranges are taken out. A position needs three: with
 // two it has two mirror solutions and, exactly determined, says nothing about
-// the transponders. A free transponder needs three (fewer determine nothing
-// and make the system singular).
+// the transponders; and lines of sight that cross (lines_of_sight_cross).
+// A free transponder needs three (fewer determine nothing and make the system
+// singular).
 void deactivate_underdetermined(const Problem& problem, const std::vector<char>& allowed,
                                 State* state) {
   for (int pass = 0; pass < 3; ++pass) {
@@ -176,7 +177,7 @@ void deactivate_underdetermined(const Problem& problem, const std::vector<char>&
           ++count;
         }
       }
-      if (count < 3) {
+      if (count < 3 || !internal::lines_of_sight_cross(problem, allowed, *state, k)) {
         state->position_active[k] = 0;
         continue;
       }
@@ -280,6 +281,10 @@ bool has_priors(const Problem& problem) {
 // ranges the residual test rejects and which cycles are placed again; the
 // final refinement runs to the caller's tolerance from their result.
 constexpr double kScreenFunctionTolerance = 1e-6;
+
+// How far, in range sigmas, a cycle, its transponders or its neighbours must
+// have moved since the reflection test judged it to be judged again.
+constexpr double kRetestTolerance = 0.1;
 
 // One pass of the pipeline from the start values of `attempt` on.
 struct Attempt {
@@ -425,14 +430,24 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     reflection.long_sigmas = options.reject_sigmas;
     reflection.threads = options.threads;
     const int kReflectionRounds = has_priors(problem) ? 0 : 3;
+    std::vector<char> test_again;  // after the first round: what the screening changed
     for (int round = 0; round < kReflectionRounds; ++round) {
       reflection.sigma_m = residual_sigma(problem, state, sigma, allowed);
-      if (internal::place_cycles_one_sided(problem, reflection, &allowed, &state) == 0) {
+      const State tested = state;
+      const std::vector<char> tested_allowed = allowed;
+      const int moved = internal::place_cycles_one_sided(problem, reflection, &allowed, &state,
+                                                         round == 0 ? nullptr : &test_again);
+      if (moved == 0) {
         break;
       }
       screen();
       summary.ranges_rejected =
           reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
+      // A cycle whose ranges, placement and transponders are where the test
+      // left them would be judged as it was (its moves included, which
+      // changed its placement).
+      test_again = internal::cycles_to_test_again(problem, tested, tested_allowed, state, allowed,
+                                                  kRetestTolerance * sigma);
     }
     deactivate_underdetermined(problem, allowed, &state);
     report("final refine", 0.75);
