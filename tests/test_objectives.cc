@@ -8,7 +8,6 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
-#include <cstdio>
 #include <map>
 #include <random>
 #include <string>
@@ -535,83 +534,6 @@ TEST(RangeObjectiveTest, ThreadedLinearisationAndCostMatchSerial) {
         }
       }
     }
-  }
-}
-
-// After a step each cycle the step moved far is settled where its own ranges
-// put it, the transponders held: its own terms' gradient falls by orders of
-// magnitude, the cost with it; cycles the step moved little and the
-// transponders stay exactly as they were; split over threads it is the
-// serial result.
-TEST(RangeObjectiveTest, SettlingMovesEachSteppedCycleTowardsItsOwnMinimum) {
-  const TestProblem test =
-      make_problem({.transponders = 7, .cycles = 60, .visible = 5, .noise_m = 0.03, .seed = 63});
-  const Problem& problem = test.problem;
-  // The transponders near their place, the stepped cycles thrown 0.36 m off theirs.
-  State start = perturbed(problem, test.truth, 0.02, /*keep_known=*/true, 64);
-  for (int k = 0; k < problem.num_cycles(); k += 2) {
-    start.position[k] += Vec2(0.3, -0.2);
-  }
-  const ActiveSet active = ActiveSet::from_state(problem, start, {}, /*fix_known=*/true);
-  RobustLoss loss{Loss::kCauchy, 0.09};
-  loss.shorter_scale = 4.0 * loss.scale;
-  std::vector<Vec2> dB(static_cast<std::size_t>(problem.num_cycles()), Vec2(0.005, 0.0));
-  for (int k = 0; k < problem.num_cycles(); k += 2) {
-    dB[static_cast<std::size_t>(k)] = Vec2(0.3, -0.2);
-  }
-  const RangeObjective serial(problem, loss);
-  State settled = start;
-  serial.settle_positions(&settled, active, dB, 0.01);
-  EXPECT_EQ(settled.transponder, start.transponder);
-  BlockSystem before;
-  serial.linearize(start, active, &before);
-  BlockSystem after;
-  serial.linearize(settled, active, &after);
-  EXPECT_LT(serial.cost(settled, active), serial.cost(start, active));
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    if (k % 2 == 1) {
-      EXPECT_EQ(settled.position[k], start.position[k]) << k;
-      continue;
-    }
-    // A few Gauss-Newton steps, not a solve to the end: on robust terms
-    // off their minimum they gain about a decade each.
-    EXPECT_GT(before.gb[k].norm(), 1e-2) << k << ": the start is off its cycle minimum";
-    EXPECT_LT(after.gb[k].norm(), 1e-2 * before.gb[k].norm()) << k;
-  }
-  WorkerPool pool(2);
-  const RangeObjective split(problem, loss, &pool);
-  State threaded = start;
-  split.settle_positions(&threaded, active, dB, 0.01);
-  EXPECT_EQ(threaded.position, settled.position);
-}
-
-// Settling changes the path, not the minimum: from the same start the
-// refinement with it ends where the one without does, in no more iterations.
-TEST(RangeObjectiveTest, SettlingReachesTheSameMinimumInNoMoreIterations) {
-  for (const std::uint32_t seed : {65u, 67u, 69u}) {
-    SCOPED_TRACE("seed " + std::to_string(seed));
-    const TestProblem test = make_problem(
-        {.transponders = 8, .cycles = 120, .visible = 4, .noise_m = 0.03, .seed = seed});
-    const Problem& problem = test.problem;
-    const State start = perturbed(problem, test.truth, 0.5, /*keep_known=*/true, seed + 1);
-    const ActiveSet active = ActiveSet::from_state(problem, start, {}, /*fix_known=*/true);
-    const RangeObjective objective(problem, RobustLoss{Loss::kCauchy, 0.09});
-    SchurSolver solver(problem, active, LinearSolverType::kDense, 600, 1);
-    State settled = start;
-    const LmResult with =
-        levenberg_marquardt(problem, active, objective, solver, LmOptions{}, &settled);
-    LmOptions plain_options;
-    plain_options.settle_step_m = 0.0;
-    State plain = start;
-    const LmResult without =
-        levenberg_marquardt(problem, active, objective, solver, plain_options, &plain);
-    ASSERT_EQ(with.termination, TerminationType::kConvergence) << with.message;
-    ASSERT_EQ(without.termination, TerminationType::kConvergence) << without.message;
-    EXPECT_NEAR(with.final_cost, without.final_cost, 1e-10 * without.final_cost);
-    EXPECT_LT(max_error(problem, settled, plain), 1e-5);
-    EXPECT_LE(with.iterations, without.iterations);
-    std::printf("[figures] seed %u: %d iterations settled, %d without\n", seed, with.iterations,
-                without.iterations);
   }
 }
 

@@ -145,9 +145,6 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
       candidate.transponder = state->transponder;
       candidate.position = state->position;
       apply_step(active, dT, dB, &candidate);
-      if (options.settle_step_m > 0.0) {
-        objective.settle_positions(&candidate, active, dB, options.settle_step_m);
-      }
       const double new_cost = objective.cost(candidate, active);
       const double step_norm = std::sqrt(squared_norm(dT) + squared_norm(dB));
       const double x_norm = parameter_norm(active, *state);

@@ -19,10 +19,6 @@ struct LmOptions {
   double parameter_tolerance = 1e-10;
   double gradient_tolerance = 1e-12;  // max |g| relative to the initial max |g|
   double initial_lambda = 1e-4;
-  // Cycles the step moves further than this are settled where their own
-  // ranges put them, the transponders held (Objective::settle_positions),
-  // before the step is judged. 0: never.
-  double settle_step_m = 0.01;
 };
 
 struct LmResult {

@@ -128,13 +128,6 @@ class Objective {
   virtual double cost(const State& state, const ActiveSet& active) const = 0;
   virtual void linearize(const State& state, const ActiveSet& active,
                          BlockSystem* system) const = 0;
-  // After a step: each active cycle whose step dB[k] is longer than
-  // `min_step_m` is moved, the transponders held, to where its own terms are
-  // lowest, by a few safeguarded Gauss-Newton steps of its 2 x 2 system; the
-  // cost only falls. An objective whose cycles are not separable given the
-  // transponders leaves the state as it is.
-  virtual void settle_positions(State* /*state*/, const ActiveSet& /*active*/,
-                                const std::vector<Vec2>& /*dB*/, double /*min_step_m*/) const {}
 };
 
 // sum (w (coordinate - prior))^2 over the free coordinates with a prior
@@ -153,14 +146,6 @@ class RangeObjective final : public Objective {
       : problem_(problem), loss_(loss), workers_(workers) {}
   double cost(const State& state, const ActiveSet& active) const override;
   void linearize(const State& state, const ActiveSet& active, BlockSystem* system) const override;
-  // The range terms of one cycle depend on the transponders and that cycle
-  // only: given the transponders, each cycle is its own 2-unknown problem. A
-  // cycle ranging three transponders from a narrow angle, one of its ranges
-  // in the loss's tail, zigzagged across its valley by 0.4-0.9 m per
-  // iteration while every transponder had settled to micrometres, and held
-  // the full port's final refinement for 14 more iterations (docs/performance.md).
-  void settle_positions(State* state, const ActiveSet& active, const std::vector<Vec2>& dB,
-                        double min_step_m) const override;
 
  private:
   const Problem& problem_;
