@@ -75,16 +75,20 @@ std::map<long long, Vec2> by_key(const std::vector<TruePosition>& truth) {
   return points;
 }
 
+Simulation hall_seed_one() {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 1;
+  return simulate(options);
+}
+
 // A start on one cycle in three of the hall drive, the rest placed from the
 // transponders: every transponder and (nearly) every cycle the whole start
 // locates is located, and none far from the truth. A placement that took the
 // wrong neighbour, or the thinned drive's cycles copied to the wrong places,
 // would put cycles metres off.
 TEST(ThinnedStart, TheHallStartedOnEveryThirdCycleLocatesTheWholeDrive) {
-  SimulationOptions options;
-  options.kind = SiteKind::kHall;
-  options.seed = 1;
-  const Simulation simulation = simulate(options);
+  const Simulation simulation = hall_seed_one();
   const Problem problem = build_problem(simulation.drive, simulation.site);
   const std::vector<char> allowed(problem.num_obs(), 1);
   StartOptions whole_options;
@@ -151,10 +155,7 @@ TEST(ThinnedStart, TheHallStartedOnEveryThirdCycleLocatesTheWholeDrive) {
 // that see it, where the start had it; one seen from too few positions stays
 // unlocated.
 TEST(ThinnedStart, ATransponderTheStartMissedIsLocatedFromThePositions) {
-  SimulationOptions options;
-  options.kind = SiteKind::kHall;
-  options.seed = 1;
-  const Simulation simulation = simulate(options);
+  const Simulation simulation = hall_seed_one();
   const Problem problem = build_problem(simulation.drive, simulation.site);
   std::vector<char> allowed(problem.num_obs(), 1);
   StartOptions start_options;

@@ -80,6 +80,18 @@ class Commissioning : public harness::DaemonHarness {
     write_config();
   }
 
+  // A daemon on a simulated site of `kind` with its drive imported.
+  testing::ChildProcess start_with_simulated_drive(const std::string& kind) {
+    const std::string out = dir_.file(kind);
+    EXPECT_EQ(testing::run_command({kBin + "/lprcal", "simulate", "--kind", kind, "--out", out})
+                  .exit_code,
+              0);
+    use_site(out + "/site.toml");
+    testing::ChildProcess daemon = start_daemon();
+    EXPECT_EQ(client({"import", out + "/drive.csv"}).exit_code, 0);
+    return daemon;
+  }
+
   // Records the whole drive: start, play, wait until lpr-unit is done and the
   // daemon has seen as many cycles as were played, stop.
   void record_whole_drive(testing::ChildProcess& unit) {
@@ -395,13 +407,8 @@ TEST_F(Commissioning, DaemonKilledMidWriteLeavesOneWholeTable) {
 
 TEST_F(Commissioning, CalibrationCanBeCancelled) {
   // The loop site takes about a second to solve: time to say cancel.
-  ASSERT_EQ(testing::run_command(
-                {kBin + "/lprcal", "simulate", "--kind", "loop", "--out", dir_.file("loop")})
-                .exit_code,
-            0);
-  use_site(dir_.file("loop/site.toml"));
-  testing::ChildProcess daemon = start_daemon();
-  ASSERT_EQ(client({"import", dir_.file("loop/drive.csv")}).exit_code, 0);
+  testing::ChildProcess daemon = start_with_simulated_drive("loop");
+  ASSERT_FALSE(HasFailure());
   const nlohmann::json started = control_request(socket_, {{"cmd", "calibrate"}});
   ASSERT_TRUE(started.value("ok", false)) << started.dump();
   const nlohmann::json cancelled = control_request(socket_, {{"cmd", "cancel"}});
@@ -426,13 +433,8 @@ TEST_F(Commissioning, CalibrationCanBeCancelled) {
 // here are placed by bisection on the moment a calibration stops being
 // cancellable, so most of them land close to that moment, where the window was.
 TEST_F(Commissioning, CancelIsAcknowledgedOnlyWhenItTakesEffect) {
-  ASSERT_EQ(testing::run_command(
-                {kBin + "/lprcal", "simulate", "--kind", "seed", "--out", dir_.file("seed")})
-                .exit_code,
-            0);
-  use_site(dir_.file("seed/site.toml"));
-  testing::ChildProcess daemon = start_daemon();
-  ASSERT_EQ(client({"import", dir_.file("seed/drive.csv")}).exit_code, 0);
+  testing::ChildProcess daemon = start_with_simulated_drive("seed");
+  ASSERT_FALSE(HasFailure());
   const auto finished = [&] {
     return testing::wait_until([&] { return !status()["job"].value("running", true); },
                                seconds(60));
@@ -497,13 +499,8 @@ TEST_F(Commissioning, CancelIsAcknowledgedOnlyWhenItTakesEffect) {
 // still "calibrating" (and a cancel then was neither refused as "no
 // calibration is running" nor effective).
 TEST_F(Commissioning, StatusNeverShowsAJobHalfFinished) {
-  ASSERT_EQ(testing::run_command(
-                {kBin + "/lprcal", "simulate", "--kind", "seed", "--out", dir_.file("seed")})
-                .exit_code,
-            0);
-  use_site(dir_.file("seed/site.toml"));
-  testing::ChildProcess daemon = start_daemon();
-  ASSERT_EQ(client({"import", dir_.file("seed/drive.csv")}).exit_code, 0);
+  testing::ChildProcess daemon = start_with_simulated_drive("seed");
+  ASSERT_FALSE(HasFailure());
   int polls = 0;
   for (int calibration = 0; calibration < 10; ++calibration) {
     ASSERT_TRUE(control_request(socket_, {{"cmd", "calibrate"}}).value("ok", false));
