@@ -325,6 +325,15 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     // A converged reconstruction of an earlier pass, already in the frame of
     // the known coordinates.
     state = *warm_start;
+    // A warm start inherits the cycles its reconstruction never placed: the
+    // blind start leaves a cycle out where too few of its ranges fit, and no later
+    // pass that refines the reconstruction places it again (seed site seed 2 with
+    // every effect: all 16 cycles its last pass left unexplained, refused at 3 %,
+    // were such cycles, most at the end of the drive where bursts of multipath on
+    // six transponders overlap; the count of unexplained cycles placed them from
+    // their ranges alone, where the reflections agree). Each is placed from
+    // the transponders it ranges; the screening and every test after it then
+    // judge it as any other cycle.
     internal::locate_missing_positions(problem, allowed, sigma, &state);
     start.ok = true;
     start.alignment.rms_m = 0.0;

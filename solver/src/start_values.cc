@@ -1653,16 +1653,6 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state) {
   return alignment;
 }
 
-// A warm start inherits the cycles its reconstruction never placed: the
-// blind start leaves a cycle out where too few of its ranges fit, and no later
-// pass that refines the reconstruction places it again (seed site seed 2 with
-// every effect: all 16 cycles its last pass left unexplained, refused at 3 %,
-// were such cycles, most at the end of the drive where bursts of multipath on
-// six transponders overlap; the count of unexplained cycles placed them from
-// their ranges alone, where the reflections agree). Each is
-// placed by the transponders it ranges, from where its neighbours' line puts
-// it or by multilateration alone, whichever more of its ranges agree with;
-// the screening and every test after it then judge it as any other cycle.
 int locate_missing_positions(const Problem& problem, const std::vector<char>& allowed, double sigma,
                              State* state, bool prediction_first) {
   const double inlier_limit = std::max(4.0 * sigma, 0.1);
