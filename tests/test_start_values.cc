@@ -62,8 +62,8 @@ TEST(StartCycleStride, ThinsOnlyDrivesLongerThanTwiceTheTarget) {
   EXPECT_EQ(start_cycle_stride(39999, 30, 20000), 1);
   EXPECT_EQ(start_cycle_stride(40000, 30, 20000), 2);
   EXPECT_EQ(start_cycle_stride(200000, 604, 20000), 10) << "the port";
-  // 25 cycles per transponder: the terminal keeps 52 632 of its 10^6.
-  EXPECT_EQ(start_cycle_stride(1000000, 2072, 20000), 19) << "the terminal";
+  // 33 cycles per transponder: the terminal keeps 71 429 of its 10^6.
+  EXPECT_EQ(start_cycle_stride(1000000, 2072, 20000), 14) << "the terminal";
   EXPECT_EQ(start_cycle_stride(1000000, 2072, 0), 1) << "0: never thin";
 }
 

@@ -31,10 +31,11 @@ struct StartOptions {
   int max_start_cycles = 20000;
 };
 
-// Cycles per transponder a thinned start keeps at least: the container
-// terminal's route in 50 000 cycles (24 per transponder) started and
-// surveyed every transponder (docs/performance.md).
-constexpr int kStartCyclesPerTransponder = 25;
+// Cycles per transponder a thinned start keeps at least. On the container
+// terminal's 10^6 cycles, 25 (stride 19) cost 0.19 mm RMS against the
+// unthinned start (2.72 against 2.53 mm), 33 (stride 14) nothing (2.530 mm);
+// the port's stride stays 10 (docs/performance.md).
+constexpr int kStartCyclesPerTransponder = 33;
 
 // 1 where the drive is short enough to start on whole, else the stride.
 int start_cycle_stride(int cycles, int transponders, int max_start_cycles);
