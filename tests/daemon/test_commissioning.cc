@@ -504,9 +504,13 @@ TEST_F(Commissioning, StatusNeverShowsAJobHalfFinished) {
   int polls = 0;
   for (int calibration = 0; calibration < 10; ++calibration) {
     ASSERT_TRUE(control_request(socket_, {{"cmd", "calibrate"}}).value("ok", false));
+    // A daemon that never finishes fails the test instead of hanging it.
+    const auto deadline = std::chrono::steady_clock::now() + seconds(60);
     for (;;) {
-      const nlohmann::json s = status();
+      ASSERT_LT(std::chrono::steady_clock::now(), deadline) << "calibration " << calibration;
+      nlohmann::json s = status();
       ++polls;
+      ASSERT_TRUE(s.contains("job")) << s.dump();
       if (!s["job"].value("running", true)) {
         ASSERT_EQ(s.value("state", ""), "calibrated") << "poll " << polls << ": " << s.dump();
         break;
