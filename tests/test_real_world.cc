@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Dense>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -281,6 +282,43 @@ TEST(RangeSeriesFilter, FlagsMultipathAndHardlyAnyCleanRange) {
 
 // The series are filtered split over the solve's threads: what is flagged and
 // how each polled range is moved must not depend on how many there are.
+// The local fits refuse a normal matrix whose reciprocal condition is below
+// 1e-10; it is the exact 1-norm one, which Eigen's LDLT estimates from below
+// in the norm of the inverse (so its rcond is at least the exact one).
+TEST(RangeSeriesFilter, ReciprocalConditionIsTheExactOneNormOne) {
+  EXPECT_DOUBLE_EQ(internal::reciprocal_condition(Eigen::Matrix3d::Identity()), 1.0);
+  EXPECT_DOUBLE_EQ(internal::reciprocal_condition(Eigen::Vector3d(4.0, 2.0, 1.0).asDiagonal()),
+                   0.25);
+  EXPECT_EQ(internal::reciprocal_condition(Eigen::Matrix3d::Zero()), 0.0);
+  Eigen::Matrix3d rank_two = Eigen::Matrix3d::Zero();
+  const Eigen::Vector3d a(1.0, 0.5, 0.25);
+  const Eigen::Vector3d b(1.0, -0.5, 0.25);
+  rank_two = a * a.transpose() + b * b.transpose();
+  EXPECT_LT(internal::reciprocal_condition(rank_two), 1e-10);
+  rank_two(2, 2) += 1e-3;
+  EXPECT_GT(internal::reciprocal_condition(rank_two), 1e-10);
+  // Local-regression normal matrices, sum w (1, u, u^2)(1, u, u^2)^T, against Eigen's estimate.
+  std::uint64_t state = 12345;
+  auto uniform = [&state]() {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) * 0x1.0p-53;
+  };
+  for (int trial = 0; trial < 200; ++trial) {
+    Eigen::Matrix3d normal = Eigen::Matrix3d::Zero();
+    const int points = 3 + trial % 8;
+    for (int j = 0; j < points; ++j) {
+      const double u = 1.8 * uniform() - 0.9;
+      const Eigen::Vector3d basis(1.0, u, u * u);
+      normal += uniform() * basis * basis.transpose();
+    }
+    const double exact = internal::reciprocal_condition(normal);
+    const double estimate = Eigen::LDLT<Eigen::Matrix3d>(normal).rcond();
+    ASSERT_GT(exact, 0.0) << "trial " << trial;
+    EXPECT_LE(exact, estimate * (1.0 + 1e-9)) << "trial " << trial;
+    EXPECT_GE(exact, estimate / 3.0) << "trial " << trial;
+  }
+}
+
 TEST(RangeSeriesFilter, TheResultDoesNotDependOnTheThreads) {
   SimulationOptions options;
   options.kind = SiteKind::kHall;

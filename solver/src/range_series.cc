@@ -11,6 +11,20 @@
 
 namespace lprcal::internal {
 
+// The exact reciprocal 1-norm condition number of a 3 x 3, by its cofactor
+// inverse. Eigen's LDLT::rcond() estimates the same by repeated solves; for a
+// 3 x 3 the estimate cost more than the fit (a tenth of the full port's
+// range-series filter, which fits every range in every reweighting pass).
+double reciprocal_condition(const Eigen::Matrix3d& m) {
+  const double norm = m.cwiseAbs().colwise().sum().maxCoeff();
+  const double determinant = m.determinant();
+  if (!(norm > 0.0) || determinant == 0.0 || !std::isfinite(determinant)) {
+    return 0.0;
+  }
+  const double inverse_norm = m.inverse().cwiseAbs().colwise().sum().maxCoeff();
+  return std::isfinite(inverse_norm) ? 1.0 / (norm * inverse_norm) : 0.0;
+}
+
 namespace {
 
 struct Point {
@@ -87,7 +101,7 @@ LocalFit fit_around(const std::vector<Point>& points, const std::vector<double>&
     normal(2, 2) = 1.0;
   }
   const Eigen::LDLT<Eigen::Matrix3d> ldlt(normal);
-  if (ldlt.info() != Eigen::Success || ldlt.rcond() < 1e-10) {
+  if (ldlt.info() != Eigen::Success || reciprocal_condition(normal) < 1e-10) {
     return fit;
   }
   const Eigen::Vector3d c = ldlt.solve(rhs);

@@ -5,6 +5,7 @@
 // one after another, moves every range to its cycle's instant along the
 // curve, so that the per-cycle model (one antenna position per cycle) holds.
 
+#include <Eigen/Core>
 #include <vector>
 
 #include "lprcal/drive.h"
@@ -36,5 +37,9 @@ struct RangeSeries {
 // problem's cycle_time). Drives without time_s are filtered over the cycle
 // number and nothing is moved.
 RangeSeries filter_range_series(const Drive& drive, const RangeSeriesOptions& options);
+
+// 1 / (|m|_1 |m^-1|_1), exactly; 0 for a singular or non-finite m. The local
+// fits refuse a normal matrix below 1e-10.
+double reciprocal_condition(const Eigen::Matrix3d& m);
 
 }  // namespace lprcal::internal
