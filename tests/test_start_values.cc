@@ -5,10 +5,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <map>
 #include <vector>
 
+#include "key_counter.h"
 #include "lprcal/io.h"
 #include "lprcal/simulate.h"
 #include "problem.h"
@@ -187,4 +189,30 @@ TEST(ThinnedStart, ATransponderTheStartMissedIsLocatedFromThePositions) {
 }
 
 }  // namespace
+// The block candidates' counter against std::map: every key's count, across
+// several growths of the table, key 0 and keys differing in one bit included.
+TEST(KeyCounter, CountsEveryKeyAsAMapWould) {
+  KeyCounter counter;
+  std::map<std::uint64_t, int> expected;
+  std::uint64_t state = 99;
+  for (int i = 0; i < 50000; ++i) {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    // Few distinct keys, many repeats, as the four-transponder subsets are.
+    const std::uint64_t key = (state >> 50) | ((state >> 62) << 48);
+    counter.add(key);
+    ++expected[key];
+  }
+  for (std::uint64_t key : {std::uint64_t{0}, std::uint64_t{0}, std::uint64_t{1} << 63}) {
+    counter.add(key);
+    ++expected[key];
+  }
+  std::map<std::uint64_t, int> counted;
+  counter.for_each([&counted](std::uint64_t key, int count) {
+    EXPECT_EQ(counted.count(key), 0u) << key;
+    counted[key] = count;
+  });
+  EXPECT_GT(expected.size(), 10000u);
+  EXPECT_EQ(counted, expected);
+}
+
 }  // namespace lprcal::internal

@@ -3,10 +3,12 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <numeric>
-#include <unordered_map>
+#include <vector>
 
 #include "block_system.h"
+#include "key_counter.h"
 #include "levenberg_marquardt.h"
 #include "multilateration.h"
 #include "objectives.h"
@@ -70,7 +72,7 @@ std::vector<Block> candidate_blocks(const Problem& problem, const Visibility& vi
   constexpr int kBlockSize = 4;
   constexpr int kMaxPerCycle = 9;
   constexpr int kMaxCountedCycles = 30000;
-  std::unordered_map<std::uint64_t, int> counts;
+  KeyCounter counts;
   const int n = problem.num_cycles();
   const int stride = std::max(1, n / kMaxCountedCycles);
   std::vector<std::pair<double, int>> seen;
@@ -98,19 +100,18 @@ std::vector<Block> candidate_blocks(const Problem& problem, const Visibility& vi
                                       (static_cast<std::uint64_t>(ids[b]) << 16) |
                                       (static_cast<std::uint64_t>(ids[c]) << 32) |
                                       (static_cast<std::uint64_t>(ids[d]) << 48);
-            ++counts[key];
+            counts.add(key);
           }
         }
       }
     }
   }
   std::vector<std::pair<int, std::uint64_t>> ranked;
-  ranked.reserve(counts.size());
-  for (const auto& [key, count] : counts) {
+  counts.for_each([&ranked](std::uint64_t key, int count) {
     if (count >= 8) {
       ranked.push_back({count, key});
     }
-  }
+  });
   std::sort(ranked.begin(), ranked.end(), [](const auto& a, const auto& b) {
     return a.first != b.first ? a.first > b.first : a.second < b.second;
   });
