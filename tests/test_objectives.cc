@@ -472,8 +472,8 @@ TEST(RobustLossTest, SecondOrderWeightIsTheLossCurvatureAboveItsFloor) {
 
 // The loss's own curvature changes the Hessian blocks only, so the minimum is
 // IRLS's; started near it, as the final refinement is, it gets there in fewer
-// iterations (residuals of half the loss scale curve a fifth less than IRLS
-// assumes, and IRLS steps fall that much short).
+// iterations (a residual at half the loss scale, the noise here, curves 40 %
+// less than IRLS assumes, and IRLS steps fall short by about that).
 TEST(RangeObjectiveTest, SecondOrderCurvatureReachesTheSameMinimumSooner) {
   const TestProblem test =
       make_problem({.transponders = 8, .cycles = 300, .visible = 5, .noise_m = 0.05, .seed = 71});
