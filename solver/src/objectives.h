@@ -52,11 +52,12 @@ struct RobustLoss {
   // d^2 (rho(e^2) / 2) / de^2, the loss's own curvature in the residual, where
   // that is at least kSecondOrderFloor of the IRLS weight; that much of the
   // weight beyond. Cauchy: (1 - x) / (1 + x)^2 for x = e^2 / c^2, against the
-  // IRLS weight 1 / (1 + x): a range at one sigma (x = 1/9) curves 20 % less
-  // than IRLS says, so IRLS steps fall short and LM converges linearly near the
-  // minimum (gain ratios of 1.5-1.8 on the port's last refinement). Beyond
-  // x = 1 the curvature is negative; the floor keeps every block positive
-  // definite there, as IRLS does (Ceres drops rho'' for that reason).
+  // IRLS weight 1 / (1 + x): a range at one sigma (x = 1/9, c being the
+  // solve's 3 sigma) curves 20 % less than IRLS says, so IRLS steps fall short
+  // and LM converges linearly near the minimum (gain ratios of 1.5-1.8 on the
+  // port's last refinement). Beyond x = 1 the curvature is negative; the floor
+  // keeps every block positive definite there, as IRLS does (Ceres drops
+  // rho'' for that reason).
   static constexpr double kSecondOrderFloor = 0.3;
   double second_order_weight(double s) const {
     const double c2 = scale * scale;
@@ -162,12 +163,6 @@ class Objective {
 // (Problem::prior_weight), in squared metres of range.
 double prior_cost(const Problem& problem, const State& state, const ActiveSet& active);
 
-// sum rho((|T - B| - r)^2) / 2 over the used observations, plus the priors'
-// squares / 2; Gauss-Newton with IRLS weights.
-//
-// With `workers` (a SchurSolver's, SchurSolver::workers()) the cycles are
-// split over its threads, as the Schur reduction's are: on the full port the
-// linearisation and the cost were an eighth of the solve, on one core.
 // How a range's robust loss enters the Hessian blocks (never the gradient, so
 // never the minimum). kIrls: its weight rho' alone, safe from any start.
 // kSecondOrder: RobustLoss::second_order_weight, for a refinement that starts
@@ -178,6 +173,12 @@ double prior_cost(const Problem& problem, const State& state, const ActiveSet& a
 // with no floor).
 enum class LossCurvature { kIrls, kSecondOrder };
 
+// sum rho((|T - B| - r)^2) / 2 over the used observations, plus the priors'
+// squares / 2; Gauss-Newton with IRLS weights or the loss's curvature.
+//
+// With `workers` (a SchurSolver's, SchurSolver::workers()) the cycles are
+// split over its threads, as the Schur reduction's are: on the full port the
+// linearisation and the cost were an eighth of the solve, on one core.
 class RangeObjective final : public Objective {
  public:
   RangeObjective(const Problem& problem, RobustLoss loss, WorkerPool* workers = nullptr,

@@ -13,7 +13,7 @@ namespace lprcal::internal {
 
 // The exact reciprocal 1-norm condition number of a 3 x 3, by its cofactor
 // inverse. Eigen's LDLT::rcond() estimates the same by repeated solves; for a
-// 3 x 3 the estimate cost more than the fit (a tenth of the full port's
+// 3 x 3 the estimate cost more than the fit (a quarter of the full port's
 // range-series filter, which fits every range in every reweighting pass).
 double reciprocal_condition(const Eigen::Matrix3d& m) {
   const double norm = m.cwiseAbs().colwise().sum().maxCoeff();
