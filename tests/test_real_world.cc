@@ -280,8 +280,6 @@ TEST(RangeSeriesFilter, FlagsMultipathAndHardlyAnyCleanRange) {
   EXPECT_LE(used_biased, biased_total / 100);
 }
 
-// The series are filtered split over the solve's threads: what is flagged and
-// how each polled range is moved must not depend on how many there are.
 // The local fits refuse a normal matrix whose reciprocal condition is below
 // 1e-10; it is the exact 1-norm one, which Eigen's LDLT estimates from below
 // in the norm of the inverse (so its rcond is at least the exact one).
@@ -319,6 +317,8 @@ TEST(RangeSeriesFilter, ReciprocalConditionIsTheExactOneNormOne) {
   }
 }
 
+// The series are filtered split over the solve's threads: what is flagged and
+// how each polled range is moved must not depend on how many there are.
 TEST(RangeSeriesFilter, TheResultDoesNotDependOnTheThreads) {
   SimulationOptions options;
   options.kind = SiteKind::kHall;

@@ -15,6 +15,7 @@
 #include "lprcal/simulate.h"
 #include "problem.h"
 #include "start_values.h"
+#include "support/small_problem.h"
 
 namespace lprcal::internal {
 namespace {
@@ -188,17 +189,16 @@ TEST(ThinnedStart, ATransponderTheStartMissedIsLocatedFromThePositions) {
   EXPECT_EQ(state.transponder_active[rare], 0);
 }
 
-}  // namespace
 // The block candidates' counter against std::map: every key's count, across
-// several growths of the table, key 0 and keys differing in one bit included.
+// several growths of the table, key 0 and the top bit included.
 TEST(KeyCounter, CountsEveryKeyAsAMapWould) {
   KeyCounter counter;
   std::map<std::uint64_t, int> expected;
-  std::uint64_t state = 99;
+  test_problems::Rng rng(99);
   for (int i = 0; i < 50000; ++i) {
-    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
     // Few distinct keys, many repeats, as the four-transponder subsets are.
-    const std::uint64_t key = (state >> 50) | ((state >> 62) << 48);
+    const std::uint64_t key = static_cast<std::uint64_t>(rng.index(16384)) |
+                              (static_cast<std::uint64_t>(rng.index(4)) << 48);
     counter.add(key);
     ++expected[key];
   }
@@ -215,4 +215,5 @@ TEST(KeyCounter, CountsEveryKeyAsAMapWould) {
   EXPECT_EQ(counted, expected);
 }
 
+}  // namespace
 }  // namespace lprcal::internal
