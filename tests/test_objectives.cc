@@ -8,6 +8,7 @@
 #include <array>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <map>
 #include <random>
 #include <string>
@@ -429,6 +430,142 @@ double max_error(const Problem& problem, const State& state, const State& truth)
     }
   }
   return error;
+}
+
+// The second-order weight is the curvature of rho(e^2) / 2 in e wherever that
+// is at least the floor's share of the IRLS weight, and that share beyond
+// (Cauchy past e = c: the loss bends down there).
+TEST(RobustLossTest, SecondOrderWeightIsTheLossCurvatureAboveItsFloor) {
+  constexpr double kScale = 0.1;
+  for (Loss loss : {Loss::kCauchy, Loss::kHuber, Loss::kNone}) {
+    SCOPED_TRACE(to_string(loss));
+    const RobustLoss rho{loss, kScale};
+    int floored = 0;
+    for (double e : {1e-3, 0.02, 0.05, 0.08, 0.099, 0.101, 0.15, 0.3, 2.0}) {
+      const double h = 1e-5;
+      const double half_rho = 0.5 * rho.rho(e * e);
+      const double curvature =
+          (0.5 * rho.rho((e + h) * (e + h)) - 2.0 * half_rho + 0.5 * rho.rho((e - h) * (e - h))) /
+          (h * h);
+      const double floor = RobustLoss::kSecondOrderFloor * rho.weight(e * e);
+      const double expected = loss == Loss::kNone ? 1.0 : std::max(curvature, floor);
+      floored += expected == floor && loss != Loss::kNone ? 1 : 0;
+      EXPECT_NEAR(rho.second_order_weight(e * e), expected, 1e-4) << "e = " << e;
+      EXPECT_GT(rho.second_order_weight(e * e), 0.0) << "e = " << e;
+      // Never stiffer than IRLS: the loss never curves up faster than e^2.
+      EXPECT_LE(rho.second_order_weight(e * e), rho.weight(e * e) + 1e-15) << "e = " << e;
+    }
+    if (loss != Loss::kNone) {
+      EXPECT_GE(floored, 3);
+    }
+  }
+  // A one-sided loss curves with its shorter side's scale where e > 0.
+  RobustLoss one_sided{Loss::kCauchy, kScale};
+  one_sided.shorter_scale = 4.0 * kScale;
+  const RobustLoss shorter{Loss::kCauchy, 4.0 * kScale};
+  const RobustLoss longer{Loss::kCauchy, kScale};
+  for (double e : {0.05, 0.2, 1.0}) {
+    EXPECT_EQ(one_sided.residual_second_order_weight(e), shorter.second_order_weight(e * e));
+    EXPECT_EQ(one_sided.residual_second_order_weight(-e), longer.second_order_weight(e * e));
+  }
+}
+
+// The loss's own curvature changes the Hessian blocks only, so the minimum is
+// IRLS's; started near it, as the final refinement is, it gets there in fewer
+// iterations (a residual at half the loss scale, the noise here, curves 40 %
+// less than IRLS assumes, and IRLS steps fall short by about that).
+TEST(RangeObjectiveTest, SecondOrderCurvatureReachesTheSameMinimumSooner) {
+  const TestProblem test =
+      make_problem({.transponders = 8, .cycles = 300, .visible = 5, .noise_m = 0.05, .seed = 71});
+  const Problem& problem = test.problem;
+  const State start = perturbed(problem, test.truth, 0.03, /*keep_known=*/true, 72);
+  const ActiveSet active = ActiveSet::from_state(problem, start, {}, /*fix_known=*/true);
+  const RobustLoss loss{Loss::kCauchy, 0.1};
+  const RangeObjective irls(problem, loss);
+  const RangeObjective second_order(problem, loss, nullptr, LossCurvature::kSecondOrder);
+  BlockSystem irls_system;
+  BlockSystem second_order_system;
+  irls.linearize(start, active, &irls_system);
+  second_order.linearize(start, active, &second_order_system);
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    EXPECT_EQ(irls_system.gt[t], second_order_system.gt[t]) << "transponder " << t;
+  }
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    ASSERT_EQ(irls_system.gb[k], second_order_system.gb[k]) << "cycle " << k;
+  }
+  EXPECT_EQ(irls.cost(start, active), second_order.cost(start, active));
+  SchurSolver solver(problem, active, LinearSolverType::kDense, 600, 1);
+  LmOptions options;
+  options.function_tolerance = 1e-12;
+  State by_irls = start;
+  State by_second_order = start;
+  const LmResult a = levenberg_marquardt(problem, active, irls, solver, options, &by_irls);
+  const LmResult b =
+      levenberg_marquardt(problem, active, second_order, solver, options, &by_second_order);
+  ASSERT_EQ(a.termination, TerminationType::kConvergence) << a.message;
+  ASSERT_EQ(b.termination, TerminationType::kConvergence) << b.message;
+  EXPECT_NEAR(b.final_cost, a.final_cost, 1e-9 * a.final_cost);
+  EXPECT_LT(max_error(problem, by_second_order, by_irls), 1e-5);
+  EXPECT_LT(b.iterations, a.iterations);
+  // From a screened start, as the final refinement's, the second-order model
+  // holds from the first step, and its IRLS fallback is not taken.
+  State screened = start;
+  LmOptions screening = options;
+  screening.function_tolerance = 1e-4;
+  levenberg_marquardt(problem, active, irls, solver, screening, &screened);
+  State irls_from_screened = screened;
+  State with_fallback = screened;
+  const LmResult d =
+      levenberg_marquardt(problem, active, irls, solver, options, &irls_from_screened);
+  const LmResult c =
+      levenberg_marquardt(problem, active, second_order, solver, options, &with_fallback, &irls);
+  ASSERT_EQ(c.termination, TerminationType::kConvergence) << c.message;
+  EXPECT_EQ(c.fallback_iteration, 0);
+  EXPECT_NEAR(c.final_cost, a.final_cost, 1e-9 * a.final_cost);
+  EXPECT_LT(max_error(problem, with_fallback, by_irls), 1e-5);
+  EXPECT_LT(c.iterations, d.iterations);
+  std::printf(
+      "[figures] LM iterations from 3 cm off: IRLS %d, second order %d; from the screened "
+      "survey: IRLS %d, second order with its fallback %d\n",
+      a.iterations, b.iterations, d.iterations, c.iterations);
+}
+
+// Far from the minimum most ranges sit in the loss's tail, where the
+// second-order model overstates what a step gains, and run alone it is slower
+// than IRLS; with IRLS as its fallback the run hands over at the first step
+// that falls short and ends at IRLS's minimum, in about IRLS's iterations.
+TEST(RangeObjectiveTest, SecondOrderHandsOverToItsIrlsFallbackFarFromTheMinimum) {
+  const TestProblem test =
+      make_problem({.transponders = 8, .cycles = 300, .visible = 5, .noise_m = 0.05, .seed = 71});
+  const Problem& problem = test.problem;
+  const State start = perturbed(problem, test.truth, 0.4, /*keep_known=*/true, 73);
+  const ActiveSet active = ActiveSet::from_state(problem, start, {}, /*fix_known=*/true);
+  const RobustLoss loss{Loss::kCauchy, 0.1};
+  const RangeObjective irls(problem, loss);
+  const RangeObjective second_order(problem, loss, nullptr, LossCurvature::kSecondOrder);
+  SchurSolver solver(problem, active, LinearSolverType::kDense, 600, 1);
+  LmOptions options;
+  options.function_tolerance = 1e-12;
+  State by_irls = start;
+  State alone = start;
+  State with_fallback = start;
+  const LmResult a = levenberg_marquardt(problem, active, irls, solver, options, &by_irls);
+  const LmResult b = levenberg_marquardt(problem, active, second_order, solver, options, &alone);
+  const LmResult c =
+      levenberg_marquardt(problem, active, second_order, solver, options, &with_fallback, &irls);
+  ASSERT_EQ(a.termination, TerminationType::kConvergence) << a.message;
+  ASSERT_EQ(c.termination, TerminationType::kConvergence) << c.message;
+  EXPECT_EQ(a.fallback_iteration, 0);
+  EXPECT_EQ(b.fallback_iteration, 0);
+  EXPECT_GT(c.fallback_iteration, 0);
+  EXPECT_NEAR(c.final_cost, a.final_cost, 1e-9 * a.final_cost);
+  EXPECT_LT(max_error(problem, with_fallback, by_irls), 1e-5);
+  EXPECT_LT(c.iterations, b.iterations);
+  EXPECT_LE(c.iterations, a.iterations + 2);
+  std::printf(
+      "[figures] LM iterations from 40 cm off: IRLS %d, second order %d, second order with the "
+      "IRLS fallback %d (handed over at %d)\n",
+      a.iterations, b.iterations, c.iterations, c.fallback_iteration);
 }
 
 TEST(RangeObjectiveTest, LevenbergMarquardtConvergesToTruthOnNoiseFreeProblem) {

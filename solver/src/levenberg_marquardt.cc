@@ -88,7 +88,8 @@ double max_abs_gradient(const BlockSystem& system, const ActiveSet& active) {
 
 LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
                              const Objective& objective, SchurSolver& solver,
-                             const LmOptions& options, State* state) {
+                             const LmOptions& options, State* state, const Objective* fallback) {
+  const Objective* model = &objective;
   LmResult result;
   double cost = objective.cost(*state, active);
   result.initial_cost = cost;
@@ -98,7 +99,7 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
     return result;
   }
   BlockSystem system;
-  objective.linearize(*state, active, &system);
+  model->linearize(*state, active, &system);
   const double initial_gradient = max_abs_gradient(system, active);
   // A decrease below the rounding of the cost's own sum (up to one epsilon
   // per term) is not known to be one: the relative tolerance is floored
@@ -160,7 +161,16 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
         return result;
       }
       const double gain = (cost - new_cost) / std::max(predicted, 1e-300);
-      if (std::isfinite(new_cost) && predicted > 0.0 && gain > 0.0) {
+      const bool accepted = std::isfinite(new_cost) && predicted > 0.0 && gain > 0.0;
+      // A model that overstated the decrease by half is not trusted again.
+      bool relinearize = false;
+      if (fallback != nullptr && model != fallback &&
+          !(accepted && gain >= options.fallback_gain)) {
+        model = fallback;
+        relinearize = true;
+        result.fallback_iteration = iteration;
+      }
+      if (accepted) {
         std::swap(state->transponder, candidate.transponder);
         std::swap(state->position, candidate.position);
         const double decrease = cost - new_cost;
@@ -175,10 +185,13 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
           result.message = "function tolerance reached";
           return result;
         }
-        objective.linearize(*state, active, &system);
+        model->linearize(*state, active, &system);
       } else {
         lambda *= nu;
         nu *= 2.0;
+        if (relinearize) {
+          model->linearize(*state, active, &system);
+        }
       }
     }
   }

@@ -19,6 +19,9 @@ struct LmOptions {
   double parameter_tolerance = 1e-10;
   double gradient_tolerance = 1e-12;  // max |g| relative to the initial max |g|
   double initial_lambda = 1e-4;
+  // With a fallback objective: the gain ratio below which a step hands the
+  // rest of the run over to it.
+  double fallback_gain = 0.5;
 };
 
 struct LmResult {
@@ -27,11 +30,17 @@ struct LmResult {
   int iterations = 0;
   double initial_cost = 0.0;
   double final_cost = 0.0;
+  int fallback_iteration = 0;  // the iteration that handed over to the fallback; 0: none did
 };
 
+// `fallback`, where given, has the cost of `objective` and a safer model of it
+// (RangeObjective with LossCurvature::kIrls beside kSecondOrder): from the first
+// step whose gain ratio falls below LmOptions::fallback_gain, rejected steps
+// included, the run linearises with it instead, to the end.
 LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
                              const Objective& objective, SchurSolver& solver,
-                             const LmOptions& options, State* state);
+                             const LmOptions& options, State* state,
+                             const Objective* fallback = nullptr);
 
 // Largest absolute gradient entry over the free unknowns of `system` (convergence test, tests).
 double max_abs_gradient(const BlockSystem& system, const ActiveSet& active);

@@ -94,9 +94,11 @@ void RangeObjective::linearize(const State& state, const ActiveSet& active,
         const double range = std::sqrt(d.squaredNorm() + dz * dz);
         const double e = range - obs.range_m;
         const double w = loss_.residual_weight(e);
+        const double curvature =
+            curvature_ == LossCurvature::kIrls ? w : loss_.residual_second_order_weight(e);
         // de/dT = d / range = -de/dB
         const Vec2 u = d / std::max(range, 1e-9);
-        const Mat2 uu = w * u * u.transpose();
+        const Mat2 uu = curvature * u * u.transpose();
         tt[obs.transponder] += uu;
         bb += uu;
         system->tb[o] = -uu;

@@ -2,6 +2,7 @@
 // The two objectives over a Problem, each able to evaluate its cost and fill a
 // BlockSystem (gradient and Hessian or its Gauss-Newton approximation).
 
+#include <algorithm>
 #include <cmath>
 
 #include "block_system.h"
@@ -47,6 +48,34 @@ struct RobustLoss {
   }
   double residual_weight(double e) const {
     return e > 0.0 && one_sided() ? shorter_side().weight(e * e) : weight(e * e);
+  }
+  // d^2 (rho(e^2) / 2) / de^2, the loss's own curvature in the residual, where
+  // that is at least kSecondOrderFloor of the IRLS weight; that much of the
+  // weight beyond. Cauchy: (1 - x) / (1 + x)^2 for x = e^2 / c^2, against the
+  // IRLS weight 1 / (1 + x): a range at one sigma (x = 1/9, c being the
+  // solve's 3 sigma) curves 20 % less than IRLS says, so IRLS steps fall short
+  // and LM converges linearly near the minimum (gain ratios of 1.5-1.8 on the
+  // port's last refinement). Beyond x = 1 the curvature is negative; the floor
+  // keeps every block positive definite there, as IRLS does (Ceres drops
+  // rho'' for that reason).
+  static constexpr double kSecondOrderFloor = 0.3;
+  double second_order_weight(double s) const {
+    const double c2 = scale * scale;
+    switch (type) {
+      case Loss::kCauchy: {
+        const double x = s / c2;
+        return std::max((1.0 - x) / ((1.0 + x) * (1.0 + x)), kSecondOrderFloor / (1.0 + x));
+      }
+      case Loss::kHuber:
+        return s <= c2 ? 1.0 : kSecondOrderFloor * scale / std::sqrt(s);
+      case Loss::kNone:
+        return 1.0;
+    }
+    return 1.0;
+  }
+  double residual_second_order_weight(double e) const {
+    return e > 0.0 && one_sided() ? shorter_side().second_order_weight(e * e)
+                                  : second_order_weight(e * e);
   }
   bool one_sided() const { return shorter_scale > 0.0 && shorter_scale != scale; }
   // The loss of the residuals whose measured range is shorter than predicted.
@@ -134,16 +163,30 @@ class Objective {
 // (Problem::prior_weight), in squared metres of range.
 double prior_cost(const Problem& problem, const State& state, const ActiveSet& active);
 
+// How a range's robust loss enters the Hessian blocks (never the gradient, so
+// never the minimum). kIrls: its weight rho' alone, safe from any start.
+// kSecondOrder: RobustLoss::second_order_weight, for a refinement that starts
+// near its minimum (the final one): on the port it ends in 7 iterations
+// instead of 18 at the same survey. Its model does not majorise the loss, as
+// IRLS's does, so a step can fall short of it: from a start decimetres off,
+// most ranges in the loss's tail, it was slower than IRLS (the loop's oracle
+// start: 44 iterations instead of 34), and on the container terminal it
+// raised the damping until its steps were too short to finish a flat
+// direction (2.80 mm RMS against 2.53). It is run with IRLS as the fallback
+// of levenberg_marquardt, which takes over at the first step that falls short.
+enum class LossCurvature { kIrls, kSecondOrder };
+
 // sum rho((|T - B| - r)^2) / 2 over the used observations, plus the priors'
-// squares / 2; Gauss-Newton with IRLS weights.
+// squares / 2; Gauss-Newton with IRLS weights or the loss's curvature.
 //
 // With `workers` (a SchurSolver's, SchurSolver::workers()) the cycles are
 // split over its threads, as the Schur reduction's are: on the full port the
 // linearisation and the cost were an eighth of the solve, on one core.
 class RangeObjective final : public Objective {
  public:
-  RangeObjective(const Problem& problem, RobustLoss loss, WorkerPool* workers = nullptr)
-      : problem_(problem), loss_(loss), workers_(workers) {}
+  RangeObjective(const Problem& problem, RobustLoss loss, WorkerPool* workers = nullptr,
+                 LossCurvature curvature = LossCurvature::kIrls)
+      : problem_(problem), loss_(loss), workers_(workers), curvature_(curvature) {}
   double cost(const State& state, const ActiveSet& active) const override;
   void linearize(const State& state, const ActiveSet& active, BlockSystem* system) const override;
 
@@ -151,6 +194,7 @@ class RangeObjective final : public Objective {
   const Problem& problem_;
   RobustLoss loss_;
   WorkerPool* workers_;
+  LossCurvature curvature_;
   // Per worker but the first: its transponder blocks and cost, summed after
   // (kept between calls so that an LM iteration allocates nothing).
   mutable std::vector<std::vector<Mat2>> partial_tt_;

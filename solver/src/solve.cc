@@ -84,10 +84,10 @@ constexpr double kScreenShorterScaleFactor = 4.0;
 // pass uses the chosen objective and loss, symmetric: the one-sided loss is
 // biased short on the Gaussian core of the noise, and a final estimate
 // without an offset to take that up bends the geometry to it.
-internal::LmResult run_refinement(const Problem& problem, const SolveOptions& options,
-                                  Objective objective, Loss loss, const std::vector<char>& allowed,
-                                  double sigma, State* state, std::string* solver_name,
-                                  bool one_sided = false) {
+internal::LmResult run_refinement(
+    const Problem& problem, const SolveOptions& options, Objective objective, Loss loss,
+    const std::vector<char>& allowed, double sigma, State* state, std::string* solver_name,
+    bool one_sided = false, internal::LossCurvature curvature = internal::LossCurvature::kIrls) {
   internal::LmOptions lm;
   lm.max_iterations = options.max_iterations;
   lm.function_tolerance = options.function_tolerance;
@@ -106,7 +106,12 @@ internal::LmResult run_refinement(const Problem& problem, const SolveOptions& op
   if (one_sided) {
     robust.shorter_scale = kScreenShorterScaleFactor * robust.scale;
   }
-  const internal::RangeObjective range_objective(problem, robust, solver.workers());
+  const internal::RangeObjective range_objective(problem, robust, solver.workers(), curvature);
+  if (curvature == internal::LossCurvature::kSecondOrder) {
+    const internal::RangeObjective irls(problem, robust, solver.workers());
+    return internal::levenberg_marquardt(problem, active, range_objective, solver, lm, state,
+                                         &irls);
+  }
   return internal::levenberg_marquardt(problem, active, range_objective, solver, lm, state);
 }
 
@@ -466,8 +471,12 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
       state.transponder = start_state.transponder;
       state.position = start_state.position;
     }
+    // From the screened survey, near its minimum: the loss's own curvature
+    // (objectives.h, LossCurvature), IRLS from a step it overstates, ends it in
+    // fewer iterations at the same survey.
     lm = run_refinement(problem, options, options.objective, options.loss, allowed, sigma, &state,
-                        &summary.linear_solver);
+                        &summary.linear_solver, /*one_sided=*/false,
+                        internal::LossCurvature::kSecondOrder);
     summary.initial_cost = lm.initial_cost;
     summary.iterations = lm.iterations;
     summary.final_cost = lm.final_cost;
