@@ -30,12 +30,18 @@ std::vector<Anchor> anchors_from_positions(const Problem& problem, const State& 
 // Whether the lines of sight of cycle k's allowed ranges to located
 // transponders cross enough to fix it: the weaker eigenvalue of sum u u^T (u
 // the unit line of sight) must be kMinCycleInformation or more, a sigma
-// across that direction under 32 range sigmas. Ranging a row of transponders
+// across that direction under 14 range sigmas. Ranging a row of transponders
 // from nearly in line with it, the full port's cycle 153565 was fixed to
 // 6.5 m across (2e-5): it wandered 0.4-0.9 m along its valley each iteration
 // and held the drive's refinements a dozen iterations after the rest had
-// settled (docs/performance.md).
-constexpr double kMinCycleInformation = 1e-3;
+// settled (docs/performance.md). At 1e-3 the container terminal's cycle
+// 542679 (three ranges) passed, then slid along its valley during the
+// refinements (the eigenvalue of its horizontal unit lines of sight between
+// 7e-5 and 4e-3). It was the worst cycle of every step the terminal's
+// refinements rejected or gained little from, and the damping it forced left
+// the final refinement short of the minimum: 11 iterations and 2.58 mm RMS
+// at 1e-3, 7 iterations and 2.48 mm at 5e-3.
+constexpr double kMinCycleInformation = 5e-3;
 bool lines_of_sight_cross(const Problem& problem, const std::vector<char>& allowed,
                           const State& state, int k);
 
