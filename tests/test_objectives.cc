@@ -834,6 +834,19 @@ TEST(MultilaterationTest, LinesOfSightCrossOnlyWhereTheyFixTheCycle) {
   state.transponder_active[3] = 1;
   state.position[0] = Vec2(40.0, -10.0);
   EXPECT_TRUE(lines_of_sight_cross(problem, row_only, state, 0));
+  // Three lines of sight fanned by +-a: the weaker eigenvalue is about
+  // 2 sin^2 a. At 3e-3 the cycle is not fixed (the container terminal's
+  // cycle 542679 slid along such a valley, between 7e-5 and 4e-3); at 8e-3 it is.
+  state.position[0] = Vec2::Zero();
+  for (double eigenvalue : {3e-3, 8e-3}) {
+    const double a = std::asin(std::sqrt(0.5 * eigenvalue));
+    for (int t = 0; t < 3; ++t) {
+      const double angle = (t - 1) * a;
+      state.transponder[t] = 30.0 * Vec2(std::cos(angle), std::sin(angle));
+    }
+    EXPECT_EQ(lines_of_sight_cross(problem, row_only, state, 0), eigenvalue > 5e-3)
+        << "weaker eigenvalue " << eigenvalue;
+  }
 }
 
 TEST(MultilaterationTest, LinearFixIsExactForNoiseFreeAnchors) {
