@@ -2,9 +2,13 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <exception>
 #include <numeric>
+#include <system_error>
+#include <thread>
 #include <vector>
 
 #include "block_system.h"
@@ -673,8 +677,8 @@ class Grower {
     if (!*cache) {
       cache->reset(new BlockCache);
       const std::vector<Block> blocks = candidate_blocks(problem_, visibility_, kMaxBlocks);
-      for (const Block& block : blocks) {
-        BlockSolution solution = solve_block(problem_, visibility_, block, sigma_, threads_);
+      std::vector<BlockSolution> solutions = solve_blocks(blocks);
+      for (BlockSolution& solution : solutions) {
         if (solution.ok && solution.score >= kMinBlockSpread) {
           (*cache)->good.push_back(std::move(solution));
         }
@@ -795,6 +799,46 @@ class Grower {
 
   static constexpr int kMaxBlocks = 150;
   static constexpr double kMinBlockSpread = 3.0;  // metres, positions across their main line
+
+  // The blocks on the cores, one block per core at a time, each on one
+  // thread: a block is a few hundred ranges, and split over the cores inside
+  // (a worker pool per refinement) its synchronisation cost more than its
+  // ranges. A block's solution no longer depends on the machine's cores.
+  std::vector<BlockSolution> solve_blocks(const std::vector<Block>& blocks) const {
+    std::vector<BlockSolution> solutions(blocks.size());
+    std::atomic<std::size_t> next{0};
+    const int workers =
+        std::max(1, std::min(thread_count(threads_), static_cast<int>(blocks.size())));
+    std::vector<std::exception_ptr> failures(static_cast<std::size_t>(workers));
+    const auto work = [&](int worker) {
+      try {
+        for (std::size_t b = next++; b < blocks.size(); b = next++) {
+          solutions[b] = solve_block(problem_, visibility_, blocks[b], sigma_, 1);
+        }
+      } catch (...) {
+        failures[static_cast<std::size_t>(worker)] = std::current_exception();
+        next = blocks.size();
+      }
+    };
+    std::vector<std::thread> helpers;
+    for (int worker = 1; worker < workers; ++worker) {
+      try {
+        helpers.emplace_back(work, worker);
+      } catch (const std::system_error&) {
+        break;  // no thread to be had: the others, this one included, take its blocks
+      }
+    }
+    work(0);
+    for (std::thread& helper : helpers) {
+      helper.join();
+    }
+    for (const std::exception_ptr& failure : failures) {
+      if (failure) {
+        std::rethrow_exception(failure);
+      }
+    }
+    return solutions;
+  }
 
   // Joins block solutions into one layout of transponders, starting from the
   // best spread block; each further block is fitted by the orthogonal
