@@ -531,9 +531,11 @@ TEST(RangeObjectiveTest, SecondOrderCurvatureReachesTheSameMinimumSooner) {
 }
 
 // Far from the minimum most ranges sit in the loss's tail, where the
-// second-order model overstates what a step gains, and run alone it is slower
-// than IRLS; with IRLS as its fallback the run hands over at the first step
-// that falls short and ends at IRLS's minimum, in about IRLS's iterations.
+// second-order model overstates what a step gains; with IRLS as its fallback
+// the run hands over at the first step that falls short and ends at IRLS's
+// minimum, in about IRLS's iterations. (The second-order run alone took 66
+// before the cycles a step made worse were held back, 54 since: the fallback
+// is for the steps the held-back cycles do not explain, the terminal's.)
 TEST(RangeObjectiveTest, SecondOrderHandsOverToItsIrlsFallbackFarFromTheMinimum) {
   const TestProblem test =
       make_problem({.transponders = 8, .cycles = 300, .visible = 5, .noise_m = 0.05, .seed = 71});
@@ -560,12 +562,43 @@ TEST(RangeObjectiveTest, SecondOrderHandsOverToItsIrlsFallbackFarFromTheMinimum)
   EXPECT_GT(c.fallback_iteration, 0);
   EXPECT_NEAR(c.final_cost, a.final_cost, 1e-9 * a.final_cost);
   EXPECT_LT(max_error(problem, with_fallback, by_irls), 1e-5);
-  EXPECT_LT(c.iterations, b.iterations);
   EXPECT_LE(c.iterations, a.iterations + 2);
   std::printf(
       "[figures] LM iterations from 40 cm off: IRLS %d, second order %d, second order with the "
       "IRLS fallback %d (handed over at %d)\n",
       a.iterations, b.iterations, c.iterations, c.fallback_iteration);
+}
+
+// A step that raises the cost is judged again with the cycles it made worse
+// held where they were, before the damping rises: from 40 cm off, where the
+// second-order model overstates many cycles' steps, the run reaches the same
+// minimum in fewer iterations with the held-back steps than without them.
+TEST(RangeObjectiveTest, HoldingBackTheCyclesAStepMadeWorseSavesDampedSteps) {
+  const TestProblem test =
+      make_problem({.transponders = 8, .cycles = 300, .visible = 5, .noise_m = 0.05, .seed = 71});
+  const Problem& problem = test.problem;
+  const State start = perturbed(problem, test.truth, 0.4, /*keep_known=*/true, 73);
+  const ActiveSet active = ActiveSet::from_state(problem, start, {}, /*fix_known=*/true);
+  const RangeObjective second_order(problem, RobustLoss{Loss::kCauchy, 0.1}, nullptr,
+                                    LossCurvature::kSecondOrder);
+  SchurSolver solver(problem, active, LinearSolverType::kDense, 600, 1);
+  LmOptions options;
+  options.function_tolerance = 1e-12;
+  State held = start;
+  const LmResult with = levenberg_marquardt(problem, active, second_order, solver, options, &held);
+  options.hold_back_worse_cycles = false;
+  State plain = start;
+  const LmResult without =
+      levenberg_marquardt(problem, active, second_order, solver, options, &plain);
+  ASSERT_EQ(with.termination, TerminationType::kConvergence) << with.message;
+  ASSERT_EQ(without.termination, TerminationType::kConvergence) << without.message;
+  EXPECT_GT(with.held_back_steps, 0);
+  EXPECT_EQ(without.held_back_steps, 0);
+  EXPECT_NEAR(with.final_cost, without.final_cost, 1e-9 * without.final_cost);
+  EXPECT_LT(max_error(problem, held, plain), 1e-5);
+  EXPECT_LT(with.iterations, without.iterations);
+  std::printf("[figures] LM iterations from 40 cm off: %d with %d held-back steps, %d without\n",
+              with.iterations, with.held_back_steps, without.iterations);
 }
 
 TEST(RangeObjectiveTest, LevenbergMarquardtConvergesToTruthOnNoiseFreeProblem) {

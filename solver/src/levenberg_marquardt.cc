@@ -67,6 +67,44 @@ double parameter_norm(const ActiveSet& active, const State& state) {
   return std::sqrt(sum);
 }
 
+// A step the model overstated can be the doing of a few cycles: three ranges
+// nearly in line, or one transponder near, and the model sends the position
+// metres along a curved valley. The full port's cycle 153565 was behind every
+// step its screens rejected, three or four in a row each time, with steps of
+// 1.5-2.3 m; the damping of the whole drive rose for it. Given the step's
+// transponders each cycle's own cost depends on its own position alone, so a
+// cycle whose step raised its own cost takes the longest of a half, a quarter
+// and an eighth of it that does not, or stays where it was (in *dB and
+// *candidate): the step held back so costs no more than the full one. The
+// cycles held back, with their full steps, go to *cycles for undoing.
+void hold_back_worse_cycles(const Objective& objective, const ActiveSet& active, const State& state,
+                            State* candidate, std::vector<Vec2>* dB, std::vector<double>* moved,
+                            std::vector<double>* unmoved,
+                            std::vector<std::pair<int, Vec2>>* cycles) {
+  cycles->clear();
+  if (!objective.cycle_costs(*candidate, candidate->position, active, moved)) {
+    return;
+  }
+  objective.cycle_costs(*candidate, state.position, active, unmoved);
+  for (std::size_t k = 0; k < dB->size(); ++k) {
+    if (active.position_active[k] == 0 || (*moved)[k] <= (*unmoved)[k]) {
+      continue;
+    }
+    const Vec2 full = (*dB)[k];
+    double fraction = 0.5;
+    for (; fraction > 0.1; fraction *= 0.5) {
+      if (objective.cycle_cost(*candidate, active, static_cast<int>(k),
+                               state.position[k] + fraction * full) <= (*unmoved)[k]) {
+        break;
+      }
+    }
+    fraction = fraction > 0.1 ? fraction : 0.0;
+    cycles->push_back({static_cast<int>(k), full});
+    (*dB)[k] = fraction * full;
+    candidate->position[k] = state.position[k] + (*dB)[k];
+  }
+}
+
 }  // namespace
 
 double max_abs_gradient(const BlockSystem& system, const ActiveSet& active) {
@@ -123,6 +161,10 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
   std::vector<Vec2> dT;
   std::vector<Vec2> dB;
   State candidate = *state;
+  // Kept between iterations, so that holding back cycles allocates nothing.
+  std::vector<double> per_cycle_moved;
+  std::vector<double> per_cycle_unmoved;
+  std::vector<std::pair<int, Vec2>> held;
   for (int iteration = 1; iteration <= options.max_iterations; ++iteration) {
     result.iterations = iteration;
     if (max_abs_gradient(system, active) <= options.gradient_tolerance * initial_gradient) {
@@ -142,11 +184,11 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
         nu *= 2.0;
         continue;
       }
-      const double predicted = model_decrease(problem, active, system, dT, dB);
+      double predicted = model_decrease(problem, active, system, dT, dB);
       candidate.transponder = state->transponder;
       candidate.position = state->position;
       apply_step(active, dT, dB, &candidate);
-      const double new_cost = objective.cost(candidate, active);
+      double new_cost = objective.cost(candidate, active);
       const double step_norm = std::sqrt(squared_norm(dT) + squared_norm(dB));
       const double x_norm = parameter_norm(active, *state);
       if (step_norm <= options.parameter_tolerance * (x_norm + options.parameter_tolerance)) {
@@ -160,8 +202,39 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
         result.final_cost = cost;
         return result;
       }
-      const double gain = (cost - new_cost) / std::max(predicted, 1e-300);
-      const bool accepted = std::isfinite(new_cost) && predicted > 0.0 && gain > 0.0;
+      double gain = (cost - new_cost) / std::max(predicted, 1e-300);
+      bool accepted = std::isfinite(new_cost) && predicted > 0.0 && gain > 0.0;
+      // A rejected step, or one that would hand the run over to the fallback,
+      // is judged again with the cycles it made worse held back.
+      const bool short_of_model =
+          fallback != nullptr && model != fallback && gain < options.fallback_gain;
+      if (options.hold_back_worse_cycles && (!accepted || short_of_model)) {
+        const double full_cost = new_cost;
+        const double full_predicted = predicted;
+        hold_back_worse_cycles(objective, active, *state, &candidate, &dB, &per_cycle_moved,
+                               &per_cycle_unmoved, &held);
+        if (!held.empty()) {
+          const double held_predicted = model_decrease(problem, active, system, dT, dB);
+          const double held_cost = objective.cost(candidate, active);
+          const double held_gain = (cost - held_cost) / std::max(held_predicted, 1e-300);
+          if (std::isfinite(held_cost) && held_predicted > 0.0 && held_gain > 0.0 &&
+              (!accepted || held_gain > gain)) {
+            new_cost = held_cost;
+            predicted = held_predicted;
+            gain = held_gain;
+            accepted = true;
+            ++result.held_back_steps;
+          } else {
+            for (const auto& [k, step] : held) {
+              dB[static_cast<std::size_t>(k)] = step;
+              candidate.position[static_cast<std::size_t>(k)] =
+                  state->position[static_cast<std::size_t>(k)] + step;
+            }
+            new_cost = full_cost;
+            predicted = full_predicted;
+          }
+        }
+      }
       // A model that overstated the decrease by half is not trusted again.
       bool relinearize = false;
       if (fallback != nullptr && model != fallback &&

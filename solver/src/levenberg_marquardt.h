@@ -22,6 +22,10 @@ struct LmOptions {
   // With a fallback objective: the gain ratio below which a step hands the
   // rest of the run over to it.
   double fallback_gain = 0.5;
+  // A rejected step, or one that would hand the run over to the fallback, is
+  // judged again with every cycle it made worse held where it was (given the
+  // step's transponders a cycle's cost depends on its own position alone).
+  bool hold_back_worse_cycles = true;
 };
 
 struct LmResult {
@@ -31,6 +35,8 @@ struct LmResult {
   double initial_cost = 0.0;
   double final_cost = 0.0;
   int fallback_iteration = 0;  // the iteration that handed over to the fallback; 0: none did
+  // Steps accepted only once the cycles they made worse were held back.
+  int held_back_steps = 0;
 };
 
 // `fallback`, where given, has the cost of `objective` and a safer model of it

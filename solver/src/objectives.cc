@@ -44,6 +44,33 @@ double RangeObjective::cost(const State& state, const ActiveSet& active) const {
   return 0.5 * (total + prior_cost(problem_, state, active));
 }
 
+bool RangeObjective::cycle_costs(const State& state, const std::vector<Vec2>& positions,
+                                 const ActiveSet& active, std::vector<double>* per_cycle) const {
+  per_cycle->resize(static_cast<std::size_t>(problem_.num_cycles()));
+  split_over(workers_, problem_.num_cycles(), [&](int /*worker*/, int begin, int end) {
+    for (int k = begin; k < end; ++k) {
+      if (active.position_active[k] != 0) {
+        (*per_cycle)[static_cast<std::size_t>(k)] = cycle_cost(state, active, k, positions[k]);
+      }
+    }
+  });
+  return true;
+}
+
+double RangeObjective::cycle_cost(const State& state, const ActiveSet& active, int k,
+                                  const Vec2& position) const {
+  RhoSum total(loss_);
+  for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+    if (active.obs_used[o] != 0) {
+      const Observation& obs = problem_.obs[o];
+      const Vec2 d = state.transponder[obs.transponder] - position;
+      const double dz = problem_.height_difference[obs.transponder];
+      total.add_residual(std::sqrt(d.squaredNorm() + dz * dz) - obs.range_m);
+    }
+  }
+  return 0.5 * total.total();
+}
+
 // Priors are Gaussian, not robust: a prior the ranges contradict must pull
 // visibly (and be named by the known-coordinate check), not be quietly
 // down-weighted into the loss's tail.

@@ -157,6 +157,19 @@ class Objective {
   virtual double cost(const State& state, const ActiveSet& active) const = 0;
   virtual void linearize(const State& state, const ActiveSet& active,
                          BlockSystem* system) const = 0;
+  // Each active cycle's own share of the cost, its ranges' terms, with the
+  // transponders of `state` and the cycles at `positions` (the rest of
+  // *per_cycle untouched), where the objective is a sum over cycles given the
+  // transponders; false where it is not.
+  virtual bool cycle_costs(const State& /*state*/, const std::vector<Vec2>& /*positions*/,
+                           const ActiveSet& /*active*/, std::vector<double>* /*per_cycle*/) const {
+    return false;
+  }
+  // Cycle k's share with its position at `position` (cycle_costs true only).
+  virtual double cycle_cost(const State& /*state*/, const ActiveSet& /*active*/, int /*k*/,
+                            const Vec2& /*position*/) const {
+    return 0.0;
+  }
 };
 
 // sum (w (coordinate - prior))^2 over the free coordinates with a prior
@@ -166,10 +179,11 @@ double prior_cost(const Problem& problem, const State& state, const ActiveSet& a
 // How a range's robust loss enters the Hessian blocks (never the gradient, so
 // never the minimum). kIrls: its weight rho' alone, safe from any start.
 // kSecondOrder: RobustLoss::second_order_weight, for a refinement that starts
-// near its minimum (the final one): on the port it ends in 7 iterations
-// instead of 18 at the same survey. Its model does not majorise the loss, as
-// IRLS's does, so a step can fall short of it: from a start decimetres off,
-// most ranges in the loss's tail, it was slower than IRLS (the loop's oracle
+// near its minimum (the final one, and since stop 22 the screenings): on the
+// port the final one ends in 7 iterations instead of 18 at the same survey.
+// Its model does not majorise the loss, as IRLS's does, so a step can fall
+// short of it: from a start decimetres off, most ranges in the loss's tail,
+// it was slower than IRLS (the loop's oracle
 // start: 44 iterations instead of 34), and on the container terminal its
 // second and third steps fell short, the damping rose, and the run stopped
 // with a flat direction unfinished (2.80 mm RMS against 2.53). It is run with
@@ -190,6 +204,10 @@ class RangeObjective final : public Objective {
       : problem_(problem), loss_(loss), workers_(workers), curvature_(curvature) {}
   double cost(const State& state, const ActiveSet& active) const override;
   void linearize(const State& state, const ActiveSet& active, BlockSystem* system) const override;
+  bool cycle_costs(const State& state, const std::vector<Vec2>& positions, const ActiveSet& active,
+                   std::vector<double>* per_cycle) const override;
+  double cycle_cost(const State& state, const ActiveSet& active, int k,
+                    const Vec2& position) const override;
 
  private:
   const Problem& problem_;

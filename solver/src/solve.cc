@@ -400,9 +400,15 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     // the reason the reflection test below gives: a prior held 1 m off was
     // absorbed (PriorSolve.APriorFarOffTheRangesIsNamed).
     const bool one_sided_screen = !has_priors(problem);
+    // By the loss's curvature with the IRLS fallback, as the final refinement:
+    // IRLS's model predicts about half of what its steps gain once most ranges
+    // sit in the loss's core (the port's first screening, 16 iterations at
+    // gains of 1.5-2.5). Measured with the held-back cycles of
+    // levenberg_marquardt, without which it was slower (docs/performance.md).
     auto screen = [&]() {
       return run_refinement(problem, screen_options, Objective::kRange, Loss::kCauchy, allowed,
-                            sigma, &state, &summary.linear_solver, one_sided_screen);
+                            sigma, &state, &summary.linear_solver, one_sided_screen,
+                            internal::LossCurvature::kSecondOrder);
     };
     internal::LmResult lm = screen();
     // A transponder trapped in its mirror image is a local minimum no descent leaves.
