@@ -534,8 +534,9 @@ TEST(RangeObjectiveTest, SecondOrderCurvatureReachesTheSameMinimumSooner) {
 // second-order model overstates what a step gains; with IRLS as its fallback
 // the run hands over at the first step that falls short and ends at IRLS's
 // minimum, in about IRLS's iterations. (The second-order run alone took 66
-// before the cycles a step made worse were held back, 54 since: the fallback
-// is for the steps the held-back cycles do not explain, the terminal's.)
+// before the cycles a step made worse were held back, 54 since, fewer than
+// with the fallback: the fallback stays for the steps that holding back
+// cycles does not mend.)
 TEST(RangeObjectiveTest, SecondOrderHandsOverToItsIrlsFallbackFarFromTheMinimum) {
   const TestProblem test =
       make_problem({.transponders = 8, .cycles = 300, .visible = 5, .noise_m = 0.05, .seed = 71});
@@ -569,10 +570,12 @@ TEST(RangeObjectiveTest, SecondOrderHandsOverToItsIrlsFallbackFarFromTheMinimum)
       a.iterations, b.iterations, c.iterations, c.fallback_iteration);
 }
 
-// A step that raises the cost is judged again with the cycles it made worse
-// held where they were, before the damping rises: from 40 cm off, where the
-// second-order model overstates many cycles' steps, the run reaches the same
-// minimum in fewer iterations with the held-back steps than without them.
+// A step that raises the cost is judged again, before the damping rises,
+// with each cycle it made worse held back to a fraction of its step or to
+// where it was: from 40 cm off, where the second-order model overstates many
+// cycles' steps, the run reaches the same minimum in fewer iterations with the
+// held-back steps than without them. (Held only where they were, with no
+// fractions, the run ended in another minimum, 1 m away.)
 TEST(RangeObjectiveTest, HoldingBackTheCyclesAStepMadeWorseSavesDampedSteps) {
   const TestProblem test =
       make_problem({.transponders = 8, .cycles = 300, .visible = 5, .noise_m = 0.05, .seed = 71});

@@ -23,8 +23,9 @@ struct LmOptions {
   // rest of the run over to it.
   double fallback_gain = 0.5;
   // A rejected step, or one that would hand the run over to the fallback, is
-  // judged again with every cycle it made worse held where it was (given the
-  // step's transponders a cycle's cost depends on its own position alone).
+  // judged again with every cycle it made worse held back to a fraction of its
+  // step, or to where it was (given the step's transponders a cycle's cost
+  // depends on its own position alone).
   bool hold_back_worse_cycles = true;
 };
 
