@@ -105,7 +105,7 @@ INSTANTIATE_TEST_SUITE_P(Seed, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kSeed),
                                             ::testing::Values(1, 2, 3, 4)),
                          case_name);
-// hall 2, 3: 1.33x and 1.82x the bound (hall 3 max 4.0 cm), where the
+// hall 2, 3: 1.32x and 1.82x the bound (hall 3 max 4.0 cm), where the
 // clean-range oracle itself is 1.28x and 1.71x (CleanRangeOracleTest holds
 // the solve to it); seed 5: 0.56x, max 3.17 cm where the oracle's is 3.30 cm
 // (RealWorldSeedFive below).
