@@ -401,10 +401,10 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     // absorbed (PriorSolve.APriorFarOffTheRangesIsNamed).
     const bool one_sided_screen = !has_priors(problem);
     // By the loss's curvature with the IRLS fallback, as the final refinement:
-    // IRLS's model predicts about half of what its steps gain once most ranges
-    // sit in the loss's core (the port's first screening, 16 iterations at
-    // gains of 1.5-2.5). Measured with the held-back cycles of
-    // levenberg_marquardt, without which it was slower (docs/performance.md).
+    // IRLS's model predicted about half of what the steps of the port's first
+    // screening gained (16 iterations at gains of 1.5-2.5). Measured with the
+    // held-back cycles of levenberg_marquardt, without which it was slower
+    // (docs/performance.md).
     auto screen = [&]() {
       return run_refinement(problem, screen_options, Objective::kRange, Loss::kCauchy, allowed,
                             sigma, &state, &summary.linear_solver, one_sided_screen,
