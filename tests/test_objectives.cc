@@ -532,7 +532,7 @@ TEST(RangeObjectiveTest, SecondOrderCurvatureReachesTheSameMinimumSooner) {
 
 // Far from the minimum most ranges sit in the loss's tail, where the
 // second-order model overstates what a step gains; with IRLS as its fallback
-// the run hands over at the first step that falls short and ends at IRLS's
+// the run hands over at the first step that fails and ends at IRLS's
 // minimum, in about IRLS's iterations. (The second-order run alone took 66
 // before the cycles a step made worse were held back, 54 since, fewer than
 // with the fallback: the fallback stays for the steps that holding back

@@ -19,9 +19,14 @@ struct LmOptions {
   double parameter_tolerance = 1e-10;
   double gradient_tolerance = 1e-12;  // max |g| relative to the initial max |g|
   double initial_lambda = 1e-4;
-  // With a fallback objective: the gain ratio below which a step hands the
-  // rest of the run over to it.
-  double fallback_gain = 0.5;
+  // With a fallback objective: the gain ratio below which a step, its worse
+  // cycles held back, hands the rest of the run over to it; 0: only a step
+  // that fails. It was 0.5 before cycles were held back (the container
+  // terminal's final refinement, whose rejected steps one cycle made). With
+  // them the port's first screening handed over at a step that still gained
+  // (0.18) and crawled on with IRLS; at 0 it takes 9 iterations instead of
+  // 15, the port 0.95x the wall, and every other figure is the same.
+  double fallback_gain = 0.0;
   // A rejected step, or one that would hand the run over to the fallback, is
   // judged again with every cycle it made worse held back to a fraction of its
   // step, or to where it was (given the step's transponders a cycle's cost
@@ -42,8 +47,8 @@ struct LmResult {
 
 // `fallback`, where given, has the cost of `objective` and a safer model of it
 // (RangeObjective with LossCurvature::kIrls beside kSecondOrder): from the first
-// step whose gain ratio falls below LmOptions::fallback_gain, rejected steps
-// included, the run linearises with it instead, to the end.
+// step that fails (or whose gain ratio falls below LmOptions::fallback_gain),
+// its worse cycles held back, the run linearises with it instead, to the end.
 LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
                              const Objective& objective, SchurSolver& solver,
                              const LmOptions& options, State* state,

@@ -188,7 +188,7 @@ double prior_cost(const Problem& problem, const State& state, const ActiveSet& a
 // second and third steps fell short, the damping rose, and the run stopped
 // with a flat direction unfinished (2.80 mm RMS against 2.53). It is run with
 // IRLS as the fallback of levenberg_marquardt, which takes over at the first
-// step that falls short.
+// step that fails with the cycles it made worse held back.
 enum class LossCurvature { kIrls, kSecondOrder };
 
 // sum rho((|T - B| - r)^2) / 2 over the used observations, plus the priors'
