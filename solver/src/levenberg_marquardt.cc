@@ -235,7 +235,8 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
           }
         }
       }
-      // A model that overstated the decrease by half is not trusted again.
+      // A model whose step failed (or gained less than fallback_gain of what it
+      // predicted), its worse cycles held back, is not trusted again.
       bool relinearize = false;
       if (fallback != nullptr && model != fallback &&
           !(accepted && gain >= options.fallback_gain)) {

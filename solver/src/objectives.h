@@ -183,10 +183,10 @@ double prior_cost(const Problem& problem, const State& state, const ActiveSet& a
 // port the final one ends in 7 iterations instead of 18 at the same survey.
 // Its model does not majorise the loss, as IRLS's does, so a step can fall
 // short of it: from a start decimetres off, most ranges in the loss's tail,
-// it was slower than IRLS (the loop's oracle
-// start: 44 iterations instead of 34), and on the container terminal its
-// second and third steps fell short, the damping rose, and the run stopped
-// with a flat direction unfinished (2.80 mm RMS against 2.53). It is run with
+// it was slower than IRLS (the loop's oracle start: 44 iterations instead of
+// 34), and on the container terminal its second and third steps fell short,
+// the damping rose, and the run stopped with a flat direction unfinished
+// (2.80 mm RMS against 2.53). It is run with
 // IRLS as the fallback of levenberg_marquardt, which takes over at the first
 // step that fails with the cycles it made worse held back.
 enum class LossCurvature { kIrls, kSecondOrder };
