@@ -197,6 +197,50 @@ TEST(FindSecondPlace, TooFewRangesSayNothing) {
       internal::find_second_place(all_rejected(few), first, kSigma, kLimit, kTolerance).found);
 }
 
+// The transponders are looked at on several threads: each row's verdict is
+// the one find_second_place gives it alone, on one thread or three, and only
+// for the rows that may be conflicting.
+TEST(FindSecondPlaces, EachTransponderIsJudgedAloneOnAnyNumberOfThreads) {
+  const Vec2 first(5.0, 3.0);
+  const std::vector<Vec2> around = arc(60, 0.0, 2.0 * M_PI);
+  std::vector<internal::TransponderRanges> ranges;
+  std::vector<Vec2> solved;
+  Survey survey;
+  for (int t = 0; t < 9; ++t) {
+    // Every third moved by 1 m; the others stayed.
+    const Vec2 second = t % 3 == 0 ? Vec2(6.0, 3.0) : first;
+    std::vector<Anchor> anchors = ranges_to(around, first, 10 + t);
+    const std::vector<Anchor> later = ranges_to(around, second, 30 + t);
+    anchors.insert(anchors.end(), later.begin(), later.end());
+    ranges.push_back(tested_against(anchors, first));
+    solved.push_back(first);
+    TransponderResult row;
+    row.id = t + 1;
+    row.status = t == 3 ? TransponderStatus::kKnown : TransponderStatus::kOk;
+    survey.transponders.push_back(row);
+  }
+  Site site;
+  site.range_sigma_m = kSigma;
+  site.tolerance_m = kTolerance;
+  const std::vector<internal::SecondPlace> one =
+      internal::find_second_places(ranges, solved, site, kLimit, survey, 1);
+  const std::vector<internal::SecondPlace> three =
+      internal::find_second_places(ranges, solved, site, kLimit, survey, 3);
+  ASSERT_EQ(one.size(), ranges.size());
+  ASSERT_EQ(three.size(), ranges.size());
+  for (std::size_t t = 0; t < ranges.size(); ++t) {
+    const internal::SecondPlace alone =
+        internal::find_second_place(ranges[t], solved[t], kSigma, kLimit, kTolerance);
+    const bool judged = t != 3;  // a known row is never conflicting
+    EXPECT_EQ(one[t].found, judged && alone.found) << "transponder " << t;
+    EXPECT_EQ(three[t].found, one[t].found) << "transponder " << t;
+    EXPECT_EQ(three[t].point, one[t].point) << "transponder " << t;
+    EXPECT_EQ(three[t].ranges, one[t].ranges) << "transponder " << t;
+  }
+  EXPECT_TRUE(one[0].found && one[6].found) << "the moved ones";
+  EXPECT_FALSE(one[1].found || one[3].found) << "one that stayed, and the known moved one";
+}
+
 // End to end on simulated sites with their default effects (5 % multipath
 // bursts, gross errors, unit errors), mostly the seed site (20 transponders,
 // 540 cycles): the drive, the truth and the true path by cycle.

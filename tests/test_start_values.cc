@@ -13,6 +13,7 @@
 #include "key_counter.h"
 #include "lprcal/io.h"
 #include "lprcal/simulate.h"
+#include "multilateration.h"
 #include "problem.h"
 #include "start_values.h"
 #include "support/small_problem.h"
@@ -152,6 +153,120 @@ TEST(ThinnedStart, TheHallStartedOnEveryThirdCycleLocatesTheWholeDrive) {
       "(whole start %d)\n",
       thinned.cycles_located, problem.num_cycles(), whole.cycles_located, thinned.placed_cycles,
       worst_transponder, p99, far, whole_far);
+}
+
+// The state of a simulated site at its truth: every transponder and cycle
+// located where it is.
+State state_at_truth(const Problem& problem, const Simulation& simulation) {
+  const std::map<long long, Vec2> transponders = by_key(simulation.truth);
+  const std::map<long long, Vec2> positions = by_key(simulation.truth_trajectory);
+  State state;
+  state.resize(problem);
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    state.transponder[t] = transponders.at(problem.transponder_ids[t]);
+    state.transponder_active[t] = 1;
+  }
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    state.position[k] = positions.at(problem.cycle_ids[k]);
+    state.position_active[k] = 1;
+  }
+  return state;
+}
+
+// The cycles between a thinned start's are placed in stretches of the drive
+// on several threads: the placements are the same on one thread as on two or
+// three, every stretch's cycles are placed (the port's 20 000 cycles are five
+// stretches), and near the truth. A stretch that read a placement another
+// thread was writing, or skipped its first or last cycles, would differ or
+// leave cycles unplaced.
+TEST(ThinnedStart, ThePlacedCyclesDoNotDependOnTheThreads) {
+  SimulationOptions options;
+  options.kind = SiteKind::kPort;
+  options.seed = 1;
+  options.cycles = 20000;
+  const Simulation simulation = simulate(options);
+  const Problem problem = build_problem(simulation.drive, simulation.site);
+  const std::vector<char> allowed(problem.num_obs(), 1);
+  const double sigma = simulation.site.range_sigma_m;
+  State thinned = state_at_truth(problem, simulation);
+  int cleared = 0;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (k % 3 != 0) {
+      thinned.position_active[k] = 0;
+      thinned.position[k] = Vec2::Zero();
+      ++cleared;
+    }
+  }
+  State one = thinned;
+  const int placed = locate_missing_positions(problem, allowed, sigma, &one, true, 1);
+  EXPECT_GT(placed, cleared * 9 / 10);
+  for (int threads : {2, 3}) {
+    State several = thinned;
+    EXPECT_EQ(locate_missing_positions(problem, allowed, sigma, &several, true, threads), placed)
+        << threads << " threads";
+    EXPECT_EQ(several.position_active, one.position_active) << threads << " threads";
+    int differing = 0;
+    for (int k = 0; k < problem.num_cycles(); ++k) {
+      differing += several.position[k] != one.position[k] ? 1 : 0;
+    }
+    EXPECT_EQ(differing, 0) << threads << " threads";
+  }
+  const std::map<long long, Vec2> trajectory = by_key(simulation.truth_trajectory);
+  std::vector<double> errors;
+  int unplaced_per_stretch[5] = {0, 0, 0, 0, 0};
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (k % 3 == 0) {
+      continue;
+    }
+    if (one.position_active[k] == 0) {
+      ++unplaced_per_stretch[std::min(4, k / 4096)];
+      continue;
+    }
+    errors.push_back((one.position[k] - trajectory.at(problem.cycle_ids[k])).norm());
+  }
+  for (int stretch = 0; stretch < 5; ++stretch) {
+    EXPECT_LT(unplaced_per_stretch[stretch], 4096 / 10) << "stretch " << stretch;
+  }
+  ASSERT_FALSE(errors.empty());
+  std::sort(errors.begin(), errors.end());
+  EXPECT_LT(errors[errors.size() * 99 / 100], 0.3) << "99th percentile of the placed cycles' error";
+}
+
+// The mirror test flips a transponder put at its mirror image back, and the
+// same ones on one thread as on two: each transponder is re-fitted alone.
+TEST(MirrorTest, FlipsAMirroredTransponderBackOnAnyNumberOfThreads) {
+  const Simulation simulation = hall_seed_one();
+  const Problem problem = build_problem(simulation.drive, simulation.site);
+  const std::vector<char> allowed(problem.num_obs(), 1);
+  const State truth = state_at_truth(problem, simulation);
+  State mirrored = truth;
+  int free_transponders = 0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (problem.fixed[t][0] || problem.fixed[t][1]) {
+      continue;
+    }
+    ++free_transponders;
+    if (free_transponders % 4 == 1) {
+      // Its mirror image about the line of the positions that see it.
+      std::vector<Anchor> anchors;
+      for (int o = 0; o < problem.num_obs(); ++o) {
+        if (problem.obs[o].transponder == t) {
+          anchors.push_back(Anchor{truth.position[problem.obs_cycle[o]], 0.0, 0.0});
+        }
+      }
+      mirrored.transponder[t] = mirror(principal_line(anchors), truth.transponder[t]);
+    }
+  }
+  const int expected = (free_transponders + 3) / 4;
+  const double scale = 3.0 * simulation.site.range_sigma_m;
+  State one = mirrored;
+  EXPECT_EQ(flip_mirrored_transponders(problem, allowed, scale, &one, 1), expected);
+  State two = mirrored;
+  EXPECT_EQ(flip_mirrored_transponders(problem, allowed, scale, &two, 2), expected);
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    EXPECT_EQ(two.transponder[t], one.transponder[t]) << "transponder " << t;
+    EXPECT_LT((one.transponder[t] - truth.transponder[t]).norm(), 0.1) << "transponder " << t;
+  }
 }
 
 // A transponder left unlocated is found again from the located positions

@@ -191,51 +191,10 @@ Problem build_problem(const Drive& drive, const Site& site) {
 
 NeighbourLine fit_neighbour_line(const Problem& problem, const State& state, int k,
                                  bool with_cycle) {
-  constexpr double kWindow = 2.0;  // seconds each side
-  constexpr int kSide = 3;         // located neighbours each side
-  NeighbourLine line;
-  const double t0 = problem.cycle_time[k];
-  if (!std::isfinite(t0)) {
-    return line;
-  }
-  double sw = 0.0;
-  double st = 0.0;
-  double stt = 0.0;
-  Vec2 sp = Vec2::Zero();
-  Vec2 stp = Vec2::Zero();
-  auto add = [&](int j) {
-    const double u = problem.cycle_time[j] - t0;
-    sw += 1.0;
-    st += u;
-    stt += u * u;
-    sp += state.position[j];
-    stp += u * state.position[j];
-  };
-  if (with_cycle) {
-    add(k);
-  }
-  for (int j = k - 1; j >= 0 && line.before < kSide && t0 - problem.cycle_time[j] <= kWindow; --j) {
-    if (state.position_active[j] != 0) {
-      add(j);
-      ++line.before;
-    }
-  }
-  for (int j = k + 1;
-       j < problem.num_cycles() && line.after < kSide && problem.cycle_time[j] - t0 <= kWindow;
-       ++j) {
-    if (state.position_active[j] != 0) {
-      add(j);
-      ++line.after;
-    }
-  }
-  const double denominator = sw * stt - st * st;
-  if (!(denominator > 1e-12)) {
-    return line;
-  }
-  line.fitted = true;
-  line.at_cycle = (stt * sp - st * stp) / denominator;
-  line.velocity = (sw * stp - st * sp) / denominator;
-  return line;
+  return fit_neighbour_line_through(
+      problem, k, with_cycle ? &state.position[k] : nullptr, [&state](int j) -> const Vec2* {
+        return state.position_active[j] != 0 ? &state.position[j] : nullptr;
+      });
 }
 
 }  // namespace lprcal::internal

@@ -138,6 +138,60 @@ struct NeighbourLine {
 NeighbourLine fit_neighbour_line(const Problem& problem, const State& state, int k,
                                  bool with_cycle);
 
+// fit_neighbour_line with the located cycles read through `located(j)`: cycle
+// j's position, or nullptr where j is not located; k itself enters at
+// `own_position` unless that is nullptr. For a caller that places cycles on
+// several threads and must say which placements a cycle may see.
+template <typename Located>
+NeighbourLine fit_neighbour_line_through(const Problem& problem, int k, const Vec2* own_position,
+                                         const Located& located) {
+  constexpr double kWindow = 2.0;  // seconds each side
+  constexpr int kSide = 3;         // located neighbours each side
+  NeighbourLine line;
+  const double t0 = problem.cycle_time[k];
+  if (!std::isfinite(t0)) {
+    return line;
+  }
+  double sw = 0.0;
+  double st = 0.0;
+  double stt = 0.0;
+  Vec2 sp = Vec2::Zero();
+  Vec2 stp = Vec2::Zero();
+  auto add = [&](int j, const Vec2& position) {
+    const double u = problem.cycle_time[j] - t0;
+    sw += 1.0;
+    st += u;
+    stt += u * u;
+    sp += position;
+    stp += u * position;
+  };
+  if (own_position != nullptr) {
+    add(k, *own_position);
+  }
+  for (int j = k - 1; j >= 0 && line.before < kSide && t0 - problem.cycle_time[j] <= kWindow; --j) {
+    if (const Vec2* position = located(j); position != nullptr) {
+      add(j, *position);
+      ++line.before;
+    }
+  }
+  for (int j = k + 1;
+       j < problem.num_cycles() && line.after < kSide && problem.cycle_time[j] - t0 <= kWindow;
+       ++j) {
+    if (const Vec2* position = located(j); position != nullptr) {
+      add(j, *position);
+      ++line.after;
+    }
+  }
+  const double denominator = sw * stt - st * st;
+  if (!(denominator > 1e-12)) {
+    return line;
+  }
+  line.fitted = true;
+  line.at_cycle = (stt * sp - st * stp) / denominator;
+  line.velocity = (sw * stp - st * sp) / denominator;
+  return line;
+}
+
 // Slant range predicted for observation `o` of cycle `k`.
 inline double predicted_range(const Problem& problem, const State& state, const Observation& o,
                               int k) {

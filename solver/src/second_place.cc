@@ -6,6 +6,7 @@
 #include <cstdio>
 
 #include "ambiguity.h"
+#include "block_system.h"
 #include "lprcal/error.h"
 #include "uncertainty.h"
 
@@ -188,14 +189,19 @@ std::vector<TransponderRanges> ranges_by_transponder(const Problem& problem, con
 
 std::vector<SecondPlace> find_second_places(const std::vector<TransponderRanges>& ranges,
                                             const std::vector<Vec2>& solved, const Site& site,
-                                            double limit_m, const Survey& survey) {
+                                            double limit_m, const Survey& survey, int threads) {
   std::vector<SecondPlace> places(ranges.size());
-  for (std::size_t t = 0; t < ranges.size() && t < survey.transponders.size(); ++t) {
-    if (may_be_conflicting(survey.transponders[t].status)) {
-      places[t] =
-          find_second_place(ranges[t], solved[t], site.range_sigma_m, limit_m, site.tolerance_m);
+  const int count = static_cast<int>(std::min(ranges.size(), survey.transponders.size()));
+  // Each transponder alone, from its own ranges: split over the threads.
+  WorkerPool pool(std::min(thread_count(threads), std::max(1, count)));
+  pool.run(count, [&](int /*worker*/, int first, int last) {
+    for (int t = first; t < last; ++t) {
+      if (may_be_conflicting(survey.transponders[t].status)) {
+        places[t] =
+            find_second_place(ranges[t], solved[t], site.range_sigma_m, limit_m, site.tolerance_m);
+      }
     }
-  }
+  });
   return places;
 }
 

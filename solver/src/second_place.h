@@ -62,10 +62,10 @@ std::vector<TransponderRanges> ranges_by_transponder(const Problem& problem, con
 
 // find_second_place for every transponder of a converged survey that is ok
 // or poor, `solved` its place; rows, positions and ranges are indexed alike.
-// `limit_m` is the residual test's threshold.
+// `limit_m` is the residual test's threshold. On `threads` (0: every core).
 std::vector<SecondPlace> find_second_places(const std::vector<TransponderRanges>& ranges,
                                             const std::vector<Vec2>& solved, const Site& site,
-                                            double limit_m, const Survey& survey);
+                                            double limit_m, const Survey& survey, int threads = 1);
 
 // A transponder whose coordinates the site file gives (`known_place`, where
 // `fully_known` is set) and whose rejected ranges agree on a second place

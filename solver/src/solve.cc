@@ -339,7 +339,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     // their ranges alone, where the reflections agree). Each is placed from
     // the transponders it ranges; the screening and every test after it then
     // judge it as any other cycle.
-    internal::locate_missing_positions(problem, allowed, sigma, &state);
+    internal::locate_missing_positions(problem, allowed, sigma, &state, false, options.threads);
     start.ok = true;
     start.alignment.rms_m = 0.0;
     start.alignment.other_mirror_rms_m = 1e300;
@@ -414,7 +414,8 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     // A transponder trapped in its mirror image is a local minimum no descent leaves.
     const double flip_scale = options.loss_scale_sigmas * sigma;
     if (lm.termination != TerminationType::kFailure &&
-        internal::flip_mirrored_transponders(problem, allowed, flip_scale, &state) > 0) {
+        internal::flip_mirrored_transponders(problem, allowed, flip_scale, &state,
+                                             options.threads) > 0) {
       screen();
     }
     report("residual test", 0.6);
@@ -1157,9 +1158,9 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
     }
     internal::check_known_at_one_place(ranges, chosen.state.transponder, fully_known,
                                        problem.transponder_ids, site, limit);
-    internal::mark_conflicting(
-        internal::find_second_places(ranges, chosen.state.transponder, site, limit, survey),
-        &survey);
+    internal::mark_conflicting(internal::find_second_places(ranges, chosen.state.transponder, site,
+                                                            limit, survey, options.threads),
+                               &survey);
   }
   if (!calibration_results.empty()) {
     // Stated at the range sigma; scaled up as the transponders' when the residuals say worse.

@@ -749,7 +749,7 @@ class Grower {
     // Final joint refinement in our own frame, with mirror tests until stable.
     joint_refine(100);
     for (int round = 0; round < 3; ++round) {
-      if (flip_mirrored_transponders(problem_, allowed_, loss_.scale, &state_) == 0) {
+      if (flip_mirrored_transponders(problem_, allowed_, loss_.scale, &state_, threads_) == 0) {
         break;
       }
       joint_refine(100);
@@ -1500,29 +1500,37 @@ class Grower {
 }  // namespace
 
 int flip_mirrored_transponders(const Problem& problem, const std::vector<char>& obs_allowed,
-                               double loss_scale_m, State* state) {
+                               double loss_scale_m, State* state, int threads) {
   const RobustLoss loss{Loss::kCauchy, loss_scale_m};
   const Visibility visibility = build_visibility(problem, obs_allowed);
-  int flipped = 0;
-  for (int t = 0; t < problem.num_transponders(); ++t) {
-    if (state->transponder_active[t] == 0 || problem.fixed[t][0] || problem.fixed[t][1]) {
-      continue;
+  // Each transponder is re-fitted from the positions alone and writes only its
+  // own place: the transponders are split over the threads, and the result
+  // does not depend on the split (on the port, 600 transponders and their
+  // 1.2 M ranges were a serial stretch between two screenings).
+  WorkerPool pool(std::min(thread_count(threads), std::max(1, problem.num_transponders())));
+  std::vector<int> flipped_by(static_cast<std::size_t>(pool.size()), 0);
+  pool.run(problem.num_transponders(), [&](int worker, int first, int last) {
+    for (int t = first; t < last; ++t) {
+      if (state->transponder_active[t] == 0 || problem.fixed[t][0] || problem.fixed[t][1]) {
+        continue;
+      }
+      const std::vector<Anchor> anchors =
+          anchors_from_positions(problem, *state, visibility.by_transponder[t]);
+      if (anchors.size() < 3) {
+        continue;
+      }
+      const Line line = principal_line(anchors);
+      const PointFit current = fit_point(anchors, state->transponder[t], loss);
+      const PointFit other = fit_point(anchors, mirror(line, state->transponder[t]), loss);
+      if (other.point.allFinite() &&
+          other.cost < current.cost - 1e-3 * loss_scale_m * loss_scale_m &&
+          (other.point - current.point).norm() > 10.0 * loss_scale_m) {
+        state->transponder[t] = other.point;
+        ++flipped_by[static_cast<std::size_t>(worker)];
+      }
     }
-    const std::vector<Anchor> anchors =
-        anchors_from_positions(problem, *state, visibility.by_transponder[t]);
-    if (anchors.size() < 3) {
-      continue;
-    }
-    const Line line = principal_line(anchors);
-    const PointFit current = fit_point(anchors, state->transponder[t], loss);
-    const PointFit other = fit_point(anchors, mirror(line, state->transponder[t]), loss);
-    if (other.point.allFinite() && other.cost < current.cost - 1e-3 * loss_scale_m * loss_scale_m &&
-        (other.point - current.point).norm() > 10.0 * loss_scale_m) {
-      state->transponder[t] = other.point;
-      ++flipped;
-    }
-  }
-  return flipped;
+  });
+  return std::accumulate(flipped_by.begin(), flipped_by.end(), 0);
 }
 
 int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& allowed, double share,
@@ -1699,52 +1707,85 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state) {
 }
 
 int locate_missing_positions(const Problem& problem, const std::vector<char>& allowed, double sigma,
-                             State* state, bool prediction_first) {
+                             State* state, bool prediction_first, int threads) {
   const double inlier_limit = std::max(4.0 * sigma, 0.1);
   const RobustLoss loss{Loss::kCauchy, std::max(3.0 * sigma, 0.05)};
-  int located_count = 0;
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    if (state->position_active[k] != 0) {
-      continue;
-    }
-    const std::vector<Anchor> anchors = anchors_from_transponders(problem, *state, k, allowed);
-    if (anchors.size() < 3) {
-      continue;
-    }
-    const NeighbourLine line = fit_neighbour_line(problem, *state, k, false);
-    PointFit predicted;
-    int predicted_score = -1;
-    if (line.fitted) {
-      predicted = fit_point(anchors, line.at_cycle, loss);
-      if (predicted.point.allFinite()) {
-        predicted_score = consensus_score(anchors, predicted.point, inlier_limit);
+  // The cycles are placed in stretches of the drive, each on one thread, the
+  // even stretches first and the odd ones after them. A cycle's neighbour line
+  // sees the placements of its own stretch so far, those of the even stretches
+  // once they are done, and elsewhere the cycles located before this call: no
+  // thread reads a placement another may be writing, and the result does not
+  // depend on the thread count. (On the port, 140 000 cycles placed one after
+  // another were 1.5 s on one core.)
+  constexpr int kStretchCycles = 4096;
+  const int cycles = problem.num_cycles();
+  const int stretches = (cycles + kStretchCycles - 1) / kStretchCycles;
+  const std::vector<char> located_before = state->position_active;
+  auto place_stretch = [&](int stretch, bool even_done) {
+    const int first = stretch * kStretchCycles;
+    const int last = std::min(cycles, first + kStretchCycles);
+    auto located = [&](int j) -> const Vec2* {
+      const int of = j / kStretchCycles;
+      const bool placed_visible = of == stretch || (even_done && of % 2 == 0);
+      const char active = placed_visible ? state->position_active[j] : located_before[j];
+      return active != 0 ? &state->position[j] : nullptr;
+    };
+    int placed = 0;
+    for (int k = first; k < last; ++k) {
+      if (state->position_active[k] != 0) {
+        continue;
       }
-    }
-    bool found = false;
-    Vec2 point = Vec2::Zero();
-    int score = 0;
-    if (!prediction_first || predicted_score < static_cast<int>(anchors.size())) {
-      const LocatedPoint located = locate_point(anchors, loss);
-      if (located.ok) {
+      const std::vector<Anchor> anchors = anchors_from_transponders(problem, *state, k, allowed);
+      if (anchors.size() < 3) {
+        continue;
+      }
+      const NeighbourLine line = fit_neighbour_line_through(problem, k, nullptr, located);
+      PointFit predicted;
+      int predicted_score = -1;
+      if (line.fitted) {
+        predicted = fit_point(anchors, line.at_cycle, loss);
+        if (predicted.point.allFinite()) {
+          predicted_score = consensus_score(anchors, predicted.point, inlier_limit);
+        }
+      }
+      bool found = false;
+      Vec2 point = Vec2::Zero();
+      int score = 0;
+      if (!prediction_first || predicted_score < static_cast<int>(anchors.size())) {
+        const LocatedPoint located_point = locate_point(anchors, loss);
+        if (located_point.ok) {
+          found = true;
+          point = located_point.best.point;
+          score = consensus_score(anchors, point, inlier_limit);
+        }
+      }
+      if (predicted_score >= 0 && (!found || predicted_score > score)) {
         found = true;
-        point = located.best.point;
-        score = consensus_score(anchors, point, inlier_limit);
+        point = predicted.point;
+        score = predicted_score;
       }
+      // Three ranges that agree, as a cycle the count of unexplained cycles explains.
+      if (!found || score < 3) {
+        continue;
+      }
+      state->position[k] = point;
+      state->position_active[k] = 1;
+      ++placed;
     }
-    if (predicted_score >= 0 && (!found || predicted_score > score)) {
-      found = true;
-      point = predicted.point;
-      score = predicted_score;
-    }
-    // Three ranges that agree, as a cycle the count of unexplained cycles explains.
-    if (!found || score < 3) {
-      continue;
-    }
-    state->position[k] = point;
-    state->position_active[k] = 1;
-    ++located_count;
+    return placed;
+  };
+  WorkerPool pool(std::min(thread_count(threads), std::max(1, (stretches + 1) / 2)));
+  std::vector<int> placed_by(static_cast<std::size_t>(pool.size()), 0);
+  for (int parity = 0; parity < 2; ++parity) {
+    std::atomic<int> next{0};
+    const int of_parity = (stretches + 1 - parity) / 2;
+    pool.run(pool.size(), [&](int worker, int /*begin*/, int /*end*/) {
+      for (int i = next++; i < of_parity; i = next++) {
+        placed_by[static_cast<std::size_t>(worker)] += place_stretch(2 * i + parity, parity == 1);
+      }
+    });
   }
-  return located_count;
+  return std::accumulate(placed_by.begin(), placed_by.end(), 0);
 }
 
 int locate_transponders_from_positions(const Problem& problem, const std::vector<char>& allowed,
@@ -1905,11 +1946,13 @@ StartResult compute_start_values(const Problem& problem, const std::vector<char>
     return result;
   }
   const double sigma = options.range_sigma_m;
-  result.placed_cycles = locate_missing_positions(problem, obs_allowed, sigma, state, true);
+  result.placed_cycles =
+      locate_missing_positions(problem, obs_allowed, sigma, state, true, options.threads);
   result.placed_transponders =
       locate_transponders_from_positions(problem, obs_allowed, sigma, state);
   if (result.placed_transponders > 0) {
-    result.placed_cycles += locate_missing_positions(problem, obs_allowed, sigma, state, true);
+    result.placed_cycles +=
+        locate_missing_positions(problem, obs_allowed, sigma, state, true, options.threads);
   }
   result.transponders_located = static_cast<int>(
       std::count(state->transponder_active.begin(), state->transponder_active.end(), 1));

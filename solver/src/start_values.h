@@ -102,9 +102,11 @@ StartResult compute_start_values(const Problem& problem, const std::vector<char>
 // alone, whichever more of its ranges agree with (three at least). With
 // `prediction_first`, a cycle whose every range agrees with the neighbours'
 // line is placed there without the multilateration: the cycles between a
-// thinned start's, whose neighbours are a cycle away. Returns the number placed.
+// thinned start's, whose neighbours are a cycle away. Returns the number
+// placed. On `threads` (0: every core), in stretches of the drive; the
+// placements do not depend on the thread count.
 int locate_missing_positions(const Problem& problem, const std::vector<char>& allowed, double sigma,
-                             State* state, bool prediction_first = false);
+                             State* state, bool prediction_first = false, int threads = 1);
 
 // Locates each transponder not yet located from every located position that
 // sees it, by the growth's own test (six positions or more, spread along
@@ -115,9 +117,10 @@ int locate_transponders_from_positions(const Problem& problem, const std::vector
 
 // Mirror test: each free transponder is re-fitted (positions held) from its
 // mirror image about the line of the positions that see it; kept where that
-// lowers the robust cost. Returns the number of transponders flipped.
+// lowers the robust cost. Returns the number of transponders flipped, which
+// does not depend on `threads` (0: every core).
 int flip_mirrored_transponders(const Problem& problem, const std::vector<char>& obs_allowed,
-                               double loss_scale_m, State* state);
+                               double loss_scale_m, State* state, int threads = 1);
 
 Alignment align_to_known_coordinates(const Problem& problem, State* state);
 
