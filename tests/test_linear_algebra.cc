@@ -686,7 +686,8 @@ TEST(ReducedSolverTest, BothSolversMatchDenseReferenceAndRefactorize) {
       rhs(r, c) = rng.normal();
     }
   }
-  auto dense = make_dense_reduced_solver(m.dimension, m.pair_of_slot);
+  auto dense =
+      make_dense_reduced_solver(m.dimension, m.pair_of_slot, std::vector<char>(m.dimension, 1));
   auto cholmod = make_cholmod_reduced_solver(m.dimension, m.pair_of_slot);
   // Twice with different values: CHOLMOD analyses the pattern once and must use the new values.
   for (int round = 0; round < 2; ++round) {
@@ -709,6 +710,49 @@ TEST(ReducedSolverTest, BothSolversMatchDenseReferenceAndRefactorize) {
   }
 }
 
+// The dense solver factorises only the free coordinates; the others are the
+// reduced system's identity rows (as SchurSolver::reduce writes them), so its
+// solution must be the whole matrix's, as CHOLMOD gives it, whose identity
+// rows return their right-hand side. A compaction that mixed up the rows or
+// dropped a coupling would differ.
+TEST(ReducedSolverTest, TheDenseSolverOverTheFreeCoordinatesMatchesTheWholeMatrix) {
+  BlockMatrix m = make_block_matrix(9, 24);
+  std::vector<char> free_coordinate(m.dimension, 1);
+  for (int c : {0, 1, 5, 12}) {  // transponder 0 fixed, 2 and 6 by one coordinate
+    free_coordinate[c] = 0;
+  }
+  for (std::size_t s = 0; s < m.pair_of_slot.size(); ++s) {
+    const auto [i, j] = m.pair_of_slot[s];
+    for (int r = 0; r < 2; ++r) {
+      for (int c = 0; c < 2; ++c) {
+        if (free_coordinate[2 * i + r] == 0 || free_coordinate[2 * j + c] == 0) {
+          m.blocks[s](r, c) = i == j && r == c ? 1.0 : 0.0;
+        }
+      }
+    }
+  }
+  Rng rng(25);
+  Eigen::MatrixXd rhs(m.dimension, 2);
+  for (int r = 0; r < rhs.rows(); ++r) {
+    for (int c = 0; c < rhs.cols(); ++c) {
+      rhs(r, c) = rng.normal();
+    }
+  }
+  const Eigen::MatrixXd reference = m.dense().llt().solve(rhs);
+  auto dense = make_dense_reduced_solver(m.dimension, m.pair_of_slot, free_coordinate);
+  auto cholmod = make_cholmod_reduced_solver(m.dimension, m.pair_of_slot);
+  for (ReducedSystemSolver* solver : {dense.get(), cholmod.get()}) {
+    SCOPED_TRACE(solver->name());
+    ASSERT_TRUE(solver->factorize(m.blocks));
+    Eigen::MatrixXd x;
+    solver->solve(rhs, &x);
+    ASSERT_EQ(x.rows(), rhs.rows());
+    ASSERT_EQ(x.cols(), rhs.cols());
+    EXPECT_LT((x - reference).norm(), 1e-12 * reference.norm());
+    EXPECT_EQ(x.row(0), rhs.row(0)) << "an identity row";
+  }
+}
+
 // One negative pivot, far from the boundary: a Cholesky factorisation cannot exist.
 void expect_indefinite_matrix_rejected(bool use_cholmod) {
   BlockMatrix m = make_block_matrix(9, 23);
@@ -716,7 +760,8 @@ void expect_indefinite_matrix_rejected(bool use_cholmod) {
   ASSERT_LT(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(m.dense()).eigenvalues().minCoeff(),
             -1.0);
   auto solver = use_cholmod ? make_cholmod_reduced_solver(m.dimension, m.pair_of_slot)
-                            : make_dense_reduced_solver(m.dimension, m.pair_of_slot);
+                            : make_dense_reduced_solver(m.dimension, m.pair_of_slot,
+                                                        std::vector<char>(m.dimension, 1));
   EXPECT_FALSE(solver->factorize(m.blocks)) << solver->name();
 }
 

@@ -221,7 +221,7 @@ SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, Linear
   if (type == LinearSolverType::kAutomatic) {
     use_dense = free_coordinates <= dense_limit;
   }
-  reduced_ = use_dense ? make_dense_reduced_solver(2 * p, pair_of_slot_)
+  reduced_ = use_dense ? make_dense_reduced_solver(2 * p, pair_of_slot_, active_.transponder_free)
                        : make_cholmod_reduced_solver(2 * p, pair_of_slot_);
 }
 

@@ -158,8 +158,11 @@ class ReducedSystemSolver {
   virtual const char* name() const = 0;
 };
 
+// Over the coordinates where `free_coordinate` is set (2 per transponder);
+// the others are the reduced system's identity rows.
 std::unique_ptr<ReducedSystemSolver> make_dense_reduced_solver(
-    int dimension, const std::vector<std::array<int, 2>>& pair_of_slot);
+    int dimension, const std::vector<std::array<int, 2>>& pair_of_slot,
+    const std::vector<char>& free_coordinate);
 std::unique_ptr<ReducedSystemSolver> make_cholmod_reduced_solver(
     int dimension, const std::vector<std::array<int, 2>>& pair_of_slot);
 

@@ -446,15 +446,13 @@ ActiveSet gauge_active_set(const Problem& problem, const State& state,
 
 LmResult refine_active(const Problem& problem, const ActiveSet& active, double loss_scale,
                        int max_iterations, int threads, State* state, double function_tolerance) {
-  // The dense reduced system is sized by all the site's transponders, located or not: while
-  // the port's growth had fewer than 300 located, every iteration factorised 1208 x 1208
-  // (44 % of the instructions of the port route's solve in 20 000 cycles). Dense only where
-  // the whole site is small.
+  // Dense where at most 600 coordinates are free: the dense reduced system holds only those
+  // (once it was sized by all the site's transponders, located or not, and factorising
+  // 1208 x 1208 was 44 % of the instructions of the port route's solve in 20 000 cycles).
+  // The growth's windows on the port free a few hundred at a time, which CHOLMOD took
+  // about 11 ms each to factorise and a dense Cholesky of 600 takes 7 ms.
   constexpr int kDenseLimit = 600;
-  const bool small_site = 2 * problem.num_transponders() <= kDenseLimit;
-  SchurSolver solver(problem, active,
-                     small_site ? LinearSolverType::kAutomatic : LinearSolverType::kCholmod,
-                     kDenseLimit, threads);
+  SchurSolver solver(problem, active, LinearSolverType::kAutomatic, kDenseLimit, threads);
   RangeObjective objective(problem, RobustLoss{Loss::kCauchy, loss_scale}, solver.workers());
   LmOptions options;
   options.max_iterations = max_iterations;
