@@ -677,6 +677,21 @@ BlockMatrix make_block_matrix(int p, std::uint64_t seed) {
   return m;
 }
 
+// Factorises m with the solver and solves rhs; the solution must be the reference's.
+Eigen::MatrixXd expect_solution(ReducedSystemSolver* solver, const BlockMatrix& m,
+                                const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& reference) {
+  SCOPED_TRACE(solver->name());
+  Eigen::MatrixXd x;
+  EXPECT_TRUE(solver->factorize(m.blocks));
+  solver->solve(rhs, &x);
+  EXPECT_EQ(x.rows(), rhs.rows());
+  EXPECT_EQ(x.cols(), rhs.cols());
+  if (x.rows() == rhs.rows() && x.cols() == rhs.cols()) {
+    EXPECT_LT((x - reference).norm(), 1e-12 * reference.norm());
+  }
+  return x;
+}
+
 TEST(ReducedSolverTest, BothSolversMatchDenseReferenceAndRefactorize) {
   BlockMatrix m = make_block_matrix(9, 21);
   Rng rng(22);
@@ -694,13 +709,7 @@ TEST(ReducedSolverTest, BothSolversMatchDenseReferenceAndRefactorize) {
     SCOPED_TRACE("round " + std::to_string(round));
     const Eigen::MatrixXd reference = m.dense().llt().solve(rhs);
     for (ReducedSystemSolver* solver : {dense.get(), cholmod.get()}) {
-      SCOPED_TRACE(solver->name());
-      ASSERT_TRUE(solver->factorize(m.blocks));
-      Eigen::MatrixXd x;
-      solver->solve(rhs, &x);
-      ASSERT_EQ(x.rows(), rhs.rows());
-      ASSERT_EQ(x.cols(), rhs.cols());
-      EXPECT_LT((x - reference).norm(), 1e-12 * reference.norm());
+      expect_solution(solver, m, rhs, reference);
     }
     for (Mat2& block : m.blocks) {
       block *= 2.0;
@@ -742,14 +751,10 @@ TEST(ReducedSolverTest, TheDenseSolverOverTheFreeCoordinatesMatchesTheWholeMatri
   auto dense = make_dense_reduced_solver(m.dimension, m.pair_of_slot, free_coordinate);
   auto cholmod = make_cholmod_reduced_solver(m.dimension, m.pair_of_slot);
   for (ReducedSystemSolver* solver : {dense.get(), cholmod.get()}) {
-    SCOPED_TRACE(solver->name());
-    ASSERT_TRUE(solver->factorize(m.blocks));
-    Eigen::MatrixXd x;
-    solver->solve(rhs, &x);
-    ASSERT_EQ(x.rows(), rhs.rows());
-    ASSERT_EQ(x.cols(), rhs.cols());
-    EXPECT_LT((x - reference).norm(), 1e-12 * reference.norm());
-    EXPECT_EQ(x.row(0), rhs.row(0)) << "an identity row";
+    const Eigen::MatrixXd x = expect_solution(solver, m, rhs, reference);
+    if (x.rows() == rhs.rows() && x.cols() == rhs.cols()) {
+      EXPECT_EQ(x.row(0), rhs.row(0)) << solver->name() << ": an identity row";
+    }
   }
 }
 

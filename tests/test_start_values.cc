@@ -17,6 +17,7 @@
 #include "problem.h"
 #include "start_values.h"
 #include "support/small_problem.h"
+#include "support/test_support.h"
 
 namespace lprcal::internal {
 namespace {
@@ -27,12 +28,17 @@ namespace {
 // transponder located, none far from the truth once aligned to the known
 // coordinates. A window that left the front's transponders held, or freed
 // them without their ranges, would place them off or not at all.
-TEST(StartValueGrowth, ThePortGrowsByWindowsAndEveryTransponderIsNearTheTruth) {
+// The port's route in 20 000 cycles (seed 1): five stretches of placing.
+Simulation port_route() {
   SimulationOptions options;
   options.kind = SiteKind::kPort;
   options.seed = 1;
   options.cycles = 20000;
-  const Simulation simulation = simulate(options);
+  return simulate(options);
+}
+
+TEST(StartValueGrowth, ThePortGrowsByWindowsAndEveryTransponderIsNearTheTruth) {
+  const Simulation simulation = port_route();
   const Problem problem = build_problem(simulation.drive, simulation.site);
   const std::vector<char> allowed(problem.num_obs(), 1);
   StartOptions start_options;
@@ -155,24 +161,6 @@ TEST(ThinnedStart, TheHallStartedOnEveryThirdCycleLocatesTheWholeDrive) {
       worst_transponder, p99, far, whole_far);
 }
 
-// The state of a simulated site at its truth: every transponder and cycle
-// located where it is.
-State state_at_truth(const Problem& problem, const Simulation& simulation) {
-  const std::map<long long, Vec2> transponders = by_key(simulation.truth);
-  const std::map<long long, Vec2> positions = by_key(simulation.truth_trajectory);
-  State state;
-  state.resize(problem);
-  for (int t = 0; t < problem.num_transponders(); ++t) {
-    state.transponder[t] = transponders.at(problem.transponder_ids[t]);
-    state.transponder_active[t] = 1;
-  }
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    state.position[k] = positions.at(problem.cycle_ids[k]);
-    state.position_active[k] = 1;
-  }
-  return state;
-}
-
 // The cycles between a thinned start's are placed in stretches of the drive
 // on several threads: the placements are the same on one thread as on two or
 // three, every stretch's cycles are placed (the port's 20 000 cycles are five
@@ -180,15 +168,11 @@ State state_at_truth(const Problem& problem, const Simulation& simulation) {
 // thread was writing, or skipped its first or last cycles, would differ or
 // leave cycles unplaced.
 TEST(ThinnedStart, ThePlacedCyclesDoNotDependOnTheThreads) {
-  SimulationOptions options;
-  options.kind = SiteKind::kPort;
-  options.seed = 1;
-  options.cycles = 20000;
-  const Simulation simulation = simulate(options);
+  const Simulation simulation = port_route();
   const Problem problem = build_problem(simulation.drive, simulation.site);
   const std::vector<char> allowed(problem.num_obs(), 1);
   const double sigma = simulation.site.range_sigma_m;
-  State thinned = state_at_truth(problem, simulation);
+  State thinned = testing::true_state(problem, simulation);
   int cleared = 0;
   for (int k = 0; k < problem.num_cycles(); ++k) {
     if (k % 3 != 0) {
@@ -238,7 +222,7 @@ TEST(MirrorTest, FlipsAMirroredTransponderBackOnAnyNumberOfThreads) {
   const Simulation simulation = hall_seed_one();
   const Problem problem = build_problem(simulation.drive, simulation.site);
   const std::vector<char> allowed(problem.num_obs(), 1);
-  const State truth = state_at_truth(problem, simulation);
+  const State truth = testing::true_state(problem, simulation);
   State mirrored = truth;
   int free_transponders = 0;
   for (int t = 0; t < problem.num_transponders(); ++t) {
