@@ -48,5 +48,42 @@ TEST(ProblemTest, FlaggedRangesAreKeptOutAndCountedPerTransponder) {
   EXPECT_DOUBLE_EQ(problem.height_difference[0], 2.0);
 }
 
+// The problem indexes cycles and transponders by sorted id, whatever order
+// the drive lists its ranges in: a drive whose cycles come out of order and
+// whose first range of a cycle has no time gives each cycle its own ranges
+// (in drive order) and the first time it has. A lookup that assumed drive
+// order, or kept a cycle's first (missing) time, would differ.
+TEST(ProblemTest, RangesOutOfCycleOrderLandInTheirCyclesWithTheFirstTimeGiven) {
+  Drive drive;
+  drive.source = "drive.csv";
+  // (transponder, cycle, time): cycle 7 before 5, cycle 5 split in two runs.
+  const struct {
+    int transponder;
+    std::int64_t cycle;
+    double time_s;
+  } rows[] = {{3, 7, 0.7}, {1, 7, 0.7},  {2, 5, kNotGiven}, {1, 5, 0.5},
+              {3, 9, 0.9}, {3, 5, 0.55}, {2, 9, 0.9},       {1, 9, 0.9}};
+  for (const auto& row : rows) {
+    RangeMeasurement r{row.transponder, 20.0 + row.transponder, row.cycle};
+    r.time_s = row.time_s;
+    drive.ranges.push_back(r);
+  }
+  const Problem problem = build_problem(drive, site_fixing_the_frame());
+  EXPECT_EQ(problem.transponder_ids, (std::vector<int>{1, 2, 3}));
+  EXPECT_EQ(problem.cycle_ids, (std::vector<std::int64_t>{5, 7, 9}));
+  EXPECT_EQ(problem.cycle_time, (std::vector<double>{0.5, 0.7, 0.9}));
+  EXPECT_EQ(problem.cycle_begin, (std::vector<int>{0, 3, 5, 8}));
+  // Cycle 5: drive rows 2, 3 and 5, transponders 2, 1, 3 (indices 1, 0, 2).
+  const int expected_row[] = {2, 3, 5, 0, 1, 4, 6, 7};
+  const int expected_transponder[] = {1, 0, 2, 2, 0, 2, 1, 0};
+  ASSERT_EQ(problem.num_obs(), 8);
+  for (int o = 0; o < 8; ++o) {
+    EXPECT_EQ(problem.obs[o].drive_index, expected_row[o]) << "observation " << o;
+    EXPECT_EQ(problem.obs[o].transponder, expected_transponder[o]) << "observation " << o;
+    EXPECT_DOUBLE_EQ(problem.obs[o].range_m,
+                     20.0 + problem.transponder_ids[expected_transponder[o]]);
+  }
+}
+
 }  // namespace
 }  // namespace lprcal::internal

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <map>
 #include <set>
 #include <string>
@@ -53,13 +54,28 @@ Problem build_problem(const Drive& drive, const Site& site) {
   const std::string site_name = source_name(site.source, "site");
   Problem problem;
 
+  // A cycle's ranges follow one another in a drive, in cycle order as a rule:
+  // each cycle is looked up once per run of its ranges and inserted at the end
+  // of the map when it is the largest so far (on the port, 1.2 M ranges through
+  // a std::map and std::set each were half a second on one core).
   std::set<int> ids;
   std::map<std::int64_t, double> cycle_time;
+  int previous_transponder = 0;
+  bool any_transponder = false;
+  auto last_cycle = cycle_time.end();
   for (const RangeMeasurement& r : drive.ranges) {
-    ids.insert(r.transponder);
-    auto [it, inserted] = cycle_time.emplace(r.cycle, r.time_s);
-    if (!inserted && std::isnan(it->second)) {
-      it->second = r.time_s;
+    if (!any_transponder || r.transponder != previous_transponder) {
+      ids.insert(r.transponder);
+      previous_transponder = r.transponder;
+      any_transponder = true;
+    }
+    if (last_cycle == cycle_time.end() || last_cycle->first != r.cycle) {
+      const bool largest = cycle_time.empty() || std::prev(cycle_time.end())->first < r.cycle;
+      last_cycle = largest ? cycle_time.emplace_hint(cycle_time.end(), r.cycle, r.time_s)
+                           : cycle_time.emplace(r.cycle, r.time_s).first;
+    }
+    if (std::isnan(last_cycle->second)) {
+      last_cycle->second = r.time_s;
     }
   }
   if (drive.ranges.empty()) {
@@ -130,12 +146,26 @@ Problem build_problem(const Drive& drive, const Site& site) {
   }
   check_frame_is_fixed(problem, site);
 
-  std::map<std::int64_t, int> cycle_index;
   for (const auto& [cycle, time] : cycle_time) {
-    cycle_index[cycle] = problem.num_cycles();
     problem.cycle_ids.push_back(cycle);
     problem.cycle_time.push_back(time);
   }
+  // Both id lists are sorted: a range's cycle is the last one's or found by
+  // bisection, its transponder by bisection.
+  int last_index = 0;
+  auto cycle_index = [&](std::int64_t cycle) {
+    if (problem.cycle_ids[static_cast<std::size_t>(last_index)] != cycle) {
+      last_index = static_cast<int>(
+          std::lower_bound(problem.cycle_ids.begin(), problem.cycle_ids.end(), cycle) -
+          problem.cycle_ids.begin());
+    }
+    return last_index;
+  };
+  auto transponder_of = [&](int id) {
+    return static_cast<int>(
+        std::lower_bound(problem.transponder_ids.begin(), problem.transponder_ids.end(), id) -
+        problem.transponder_ids.begin());
+  };
   problem.drive_names.clear();
   problem.cycle_drive.assign(problem.num_cycles(), 0);
   if (drive.parts.empty()) {
@@ -160,10 +190,10 @@ Problem build_problem(const Drive& drive, const Site& site) {
   problem.flagged_by_unit.assign(problem.num_transponders(), 0);
   for (const RangeMeasurement& r : drive.ranges) {
     if (r.error_code != 0) {
-      ++problem.flagged_by_unit[transponder_index[r.transponder]];
+      ++problem.flagged_by_unit[transponder_of(r.transponder)];
       continue;
     }
-    ++count[cycle_index[r.cycle] + 1];
+    ++count[cycle_index(r.cycle) + 1];
   }
   for (int k = 0; k < problem.num_cycles(); ++k) {
     count[k + 1] += count[k];
@@ -176,9 +206,9 @@ Problem build_problem(const Drive& drive, const Site& site) {
     if (r.error_code != 0) {
       continue;
     }
-    const int k = cycle_index[r.cycle];
+    const int k = cycle_index(r.cycle);
     const int slot = count[k]++;
-    problem.obs[slot] = Observation{transponder_index[r.transponder], r.range_m, i};
+    problem.obs[slot] = Observation{transponder_of(r.transponder), r.range_m, i};
     problem.obs_cycle[slot] = k;
   }
   problem.multipath.assign(problem.obs.size(), 0);
