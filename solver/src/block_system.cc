@@ -152,36 +152,21 @@ SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, Linear
   }
   const int p = problem.num_transponders();
   pair_slot_.assign(static_cast<std::size_t>(p) * p, -1);
-  auto add_pair = [&](int i, int j) {
-    if (i > j) {
-      std::swap(i, j);
-    }
+  // The slot of pair (i, j), i <= j, numbered in order of first appearance.
+  auto slot_of = [&](int i, int j) {
     int& slot = pair_slot_[static_cast<std::size_t>(i) * p + j];
     if (slot < 0) {
       slot = static_cast<int>(pair_of_slot_.size());
       pair_of_slot_.push_back({i, j});
     }
+    return slot;
   };
   // Every transponder has its diagonal block, so inactive ones become identity rows.
   for (int t = 0; t < p; ++t) {
-    add_pair(t, t);
+    slot_of(t, t);
   }
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    if (active.position_active[k] == 0) {
-      continue;
-    }
-    for (int a = problem.cycle_begin[k]; a < problem.cycle_begin[k + 1]; ++a) {
-      if (active.obs_used[a] == 0) {
-        continue;
-      }
-      for (int b = a + 1; b < problem.cycle_begin[k + 1]; ++b) {
-        if (active.obs_used[b] != 0) {
-          add_pair(problem.obs[a].transponder, problem.obs[b].transponder);
-        }
-      }
-    }
-  }
-  num_pairs_ = static_cast<int>(pair_of_slot_.size());
+  // One pass over the drive: each cycle's used ranges, and the slot and kind
+  // of each pair of them (a pair's slot is made where it first appears).
   cycle_obs_begin_.assign(problem.num_cycles() + 1, 0);
   cycle_pair_begin_.assign(problem.num_cycles() + 1, 0);
   for (int k = 0; k < problem.num_cycles(); ++k) {
@@ -202,13 +187,12 @@ SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, Linear
       const int ta = problem.obs[cycle_obs_[first + a]].transponder;
       for (int b = a; b < count; ++b) {
         const int tb = problem.obs[cycle_obs_[first + b]].transponder;
-        const int i = std::min(ta, tb);
-        const int j = std::max(ta, tb);
         const int kind = ta == tb ? (a != b ? 2 : 0) : (ta < tb ? 0 : 1);
-        cycle_pair_code_.push_back(pair_slot_[static_cast<std::size_t>(i) * p + j] * 4 + kind);
+        cycle_pair_code_.push_back(slot_of(std::min(ta, tb), std::max(ta, tb)) * 4 + kind);
       }
     }
   }
+  num_pairs_ = static_cast<int>(pair_of_slot_.size());
   cycle_obs_begin_[problem.num_cycles()] = static_cast<int>(cycle_obs_.size());
   cycle_pair_begin_[problem.num_cycles()] = static_cast<int>(cycle_pair_code_.size());
   partial_blocks_.resize(threads_);
