@@ -56,19 +56,13 @@ Problem build_problem(const Drive& drive, const Site& site) {
 
   // A cycle's ranges follow one another in a drive, in cycle order as a rule:
   // each cycle is looked up once per run of its ranges and inserted at the end
-  // of the map when it is the largest so far (on the port, 1.2 M ranges through
-  // a std::map and std::set each were half a second on one core).
+  // of the map when it is the largest so far (on the port, 1.2 M ranges with
+  // std::map lookups per range were half a second on one core).
   std::set<int> ids;
   std::map<std::int64_t, double> cycle_time;
-  int previous_transponder = 0;
-  bool any_transponder = false;
   auto last_cycle = cycle_time.end();
   for (const RangeMeasurement& r : drive.ranges) {
-    if (!any_transponder || r.transponder != previous_transponder) {
-      ids.insert(r.transponder);
-      previous_transponder = r.transponder;
-      any_transponder = true;
-    }
+    ids.insert(r.transponder);
     if (last_cycle == cycle_time.end() || last_cycle->first != r.cycle) {
       const bool largest = cycle_time.empty() || std::prev(cycle_time.end())->first < r.cycle;
       last_cycle = largest ? cycle_time.emplace_hint(cycle_time.end(), r.cycle, r.time_s)
