@@ -537,6 +537,16 @@ TEST(ReducedSolverTest, CholmodStepIsTheSameAfterItsWorkspaceWasReshaped) {
             1e-12);
 }
 
+// The threads for a count of pieces: the requested ones (0: every core,
+// capped at 64), never more than the pieces, never fewer than one.
+TEST(ThreadCount, NoMoreThanThePiecesAndAtLeastOne) {
+  EXPECT_EQ(thread_count(2, 600), 2);
+  EXPECT_EQ(thread_count(8, 3), 3);
+  EXPECT_EQ(thread_count(2, 0), 1);
+  EXPECT_EQ(thread_count(100, 1000), 64);
+  EXPECT_EQ(thread_count(0, 1000), thread_count(0));
+}
+
 TEST(SchurSolverTest, ThreadedReductionMatchesSerialAndReference) {
   // From 20000 cycles on the reduction runs in per-thread partial sums on the solver's
   // worker pool (block_system.cc, kMinCyclesForThreads); the result must not depend on it

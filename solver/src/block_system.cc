@@ -74,6 +74,10 @@ int thread_count(int requested) {
   return std::clamp(count, 1, 64);
 }
 
+int thread_count(int requested, int pieces) {
+  return std::min(thread_count(requested), std::max(1, pieces));
+}
+
 WorkerPool::WorkerPool(int threads) {
   for (int w = 1; w < threads; ++w) {
     workers_.emplace_back([this, w] { loop(w); });

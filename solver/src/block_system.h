@@ -50,6 +50,9 @@ class ReducedSystemSolver;
 // The threads to run on for a requested count: 0 is every core; at least 1,
 // at most 64 (SolveOptions::threads' bounds).
 int thread_count(int requested);
+// The threads for `pieces` independent pieces of work: thread_count(requested),
+// no more than the pieces, at least 1.
+int thread_count(int requested, int pieces);
 
 // Threads kept for the life of a SchurSolver: the per-cycle loops of every LM
 // iteration are split over them without starting a thread each time (a fresh

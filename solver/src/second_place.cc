@@ -193,7 +193,7 @@ std::vector<SecondPlace> find_second_places(const std::vector<TransponderRanges>
   std::vector<SecondPlace> places(ranges.size());
   const int count = static_cast<int>(std::min(ranges.size(), survey.transponders.size()));
   // Each transponder alone, from its own ranges: split over the threads.
-  WorkerPool pool(std::min(thread_count(threads), std::max(1, count)));
+  WorkerPool pool(thread_count(threads, count));
   pool.run(count, [&](int /*worker*/, int first, int last) {
     for (int t = first; t < last; ++t) {
       if (may_be_conflicting(survey.transponders[t].status)) {

@@ -805,8 +805,7 @@ class Grower {
   std::vector<BlockSolution> solve_blocks(const std::vector<Block>& blocks) const {
     std::vector<BlockSolution> solutions(blocks.size());
     std::atomic<std::size_t> next{0};
-    const int workers =
-        std::max(1, std::min(thread_count(threads_), static_cast<int>(blocks.size())));
+    const int workers = thread_count(threads_, static_cast<int>(blocks.size()));
     std::vector<std::exception_ptr> failures(static_cast<std::size_t>(workers));
     const auto work = [&](int worker) {
       try {
@@ -1505,7 +1504,7 @@ int flip_mirrored_transponders(const Problem& problem, const std::vector<char>& 
   // own place: the transponders are split over the threads, and the result
   // does not depend on the split (on the port, 600 transponders and their
   // 1.2 M ranges were a serial stretch between two screenings).
-  WorkerPool pool(std::min(thread_count(threads), std::max(1, problem.num_transponders())));
+  WorkerPool pool(thread_count(threads, problem.num_transponders()));
   std::vector<int> flipped_by(static_cast<std::size_t>(pool.size()), 0);
   pool.run(problem.num_transponders(), [&](int worker, int first, int last) {
     for (int t = first; t < last; ++t) {
@@ -1772,7 +1771,7 @@ int locate_missing_positions(const Problem& problem, const std::vector<char>& al
     }
     return placed;
   };
-  WorkerPool pool(std::min(thread_count(threads), std::max(1, (stretches + 1) / 2)));
+  WorkerPool pool(thread_count(threads, (stretches + 1) / 2));
   std::vector<int> placed_by(static_cast<std::size_t>(pool.size()), 0);
   for (int parity = 0; parity < 2; ++parity) {
     std::atomic<int> next{0};
