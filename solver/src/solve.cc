@@ -441,8 +441,9 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
           reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
     }
     // Reflections only lengthen a range: a cycle placed where a reflection
-    // fits and a clean range does not is placed again, then the whole
-    // screened and tested again, until no cycle moves. Not over priors: a
+    // fits and a clean range does not is placed again, the whole drive
+    // screened after the first round, and what changed tested again until no
+    // cycle moves. Not over priors: a
     // prior held wrong (a moved transponder) makes its ranges look like
     // reflections on one side of it, the cycles are placed to fit the
     // prior, and the prior check after the solve no longer sees it
@@ -461,7 +462,17 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
       if (moved == 0) {
         break;
       }
-      screen();
+      // The first round's moves are the reflections the start fitted (the
+      // port: 185 cycles, median 0.77 m), and the drive is screened on them.
+      // A retest round judges only what that screening changed and moves a
+      // few cycles by centimetres (the port: 13, then 17, median 5 cm), each
+      // already at the fit of the ranges it explains. Screening the whole
+      // drive again for them took 5 iterations each (0.7 s on the port) and
+      // moved no row of the real-world table beyond its fourth digit; the
+      // final refinement takes them up (docs/performance.md).
+      if (round == 0) {
+        screen();
+      }
       summary.ranges_rejected =
           reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
       // A cycle whose ranges, placement and transponders are where the test
