@@ -604,6 +604,77 @@ TEST(RangeObjectiveTest, HoldingBackTheCyclesAStepMadeWorseSavesDampedSteps) {
               with.iterations, with.held_back_steps, without.iterations);
 }
 
+// A cycle alone, the transponders held, is iterated to its own minimum:
+// on noise-free ranges the true position, from 1 m off.
+TEST(RangeObjectiveTest, SettlingACycleReachesItsOwnMinimumWithTheTranspondersHeld) {
+  const TestProblem test =
+      make_problem({.transponders = 6, .cycles = 40, .visible = 4, .seed = 51});
+  const Problem& problem = test.problem;
+  const ActiveSet active = ActiveSet::from_state(problem, test.truth, {}, /*fix_known=*/true);
+  const RangeObjective objective(problem, RobustLoss{Loss::kCauchy, 0.1});
+  for (int k : {0, 17, 39}) {
+    Vec2 position = test.truth.position[k] + Vec2(0.8, -0.6);
+    const double before = objective.cycle_cost(test.truth, active, k, position);
+    ASSERT_TRUE(objective.settle_position(test.truth, active, k, &position)) << "cycle " << k;
+    EXPECT_LT((position - test.truth.position[k]).norm(), 1e-6) << "cycle " << k;
+    EXPECT_LT(objective.cycle_cost(test.truth, active, k, position), 1e-9 * before);
+  }
+  // With noise, from its minimum a cycle stays where it is.
+  const TestProblem noisy =
+      make_problem({.transponders = 6, .cycles = 40, .visible = 4, .noise_m = 0.03, .seed = 53});
+  const ActiveSet noisy_active =
+      ActiveSet::from_state(noisy.problem, noisy.truth, {}, /*fix_known=*/true);
+  const RangeObjective noisy_objective(noisy.problem, RobustLoss{Loss::kCauchy, 0.1});
+  Vec2 position = noisy.truth.position[5] + Vec2(-0.5, 0.4);
+  ASSERT_TRUE(noisy_objective.settle_position(noisy.truth, noisy_active, 5, &position));
+  EXPECT_LT((position - noisy.truth.position[5]).norm(), 0.1);
+  const Vec2 settled = position;
+  noisy_objective.settle_position(noisy.truth, noisy_active, 5, &position);
+  EXPECT_LT((position - settled).norm(), 1e-6);
+  // The paper's F is not settled by cycles.
+  const SeedObjective seed(problem, 1.0);
+  Vec2 untouched = test.truth.position[0] + Vec2(0.8, -0.6);
+  EXPECT_FALSE(seed.settle_position(test.truth, active, 0, &untouched));
+}
+
+// One cycle 4 m off at an otherwise converged survey: its own descent is
+// nonlinear, and the whole-drive steps take it there a few metres at a
+// time. Settled alone after the first step, the run reaches the same minimum
+// in fewer iterations.
+TEST(RangeObjectiveTest, SettlingTheOutlyingCyclesReachesTheSameMinimumInFewerIterations) {
+  const TestProblem test =
+      make_problem({.transponders = 8, .cycles = 300, .visible = 5, .noise_m = 0.03, .seed = 71});
+  const Problem& problem = test.problem;
+  const ActiveSet active = ActiveSet::from_state(problem, test.truth, {}, /*fix_known=*/true);
+  const RangeObjective second_order(problem, RobustLoss{Loss::kCauchy, 0.1}, nullptr,
+                                    LossCurvature::kSecondOrder);
+  const RangeObjective irls(problem, RobustLoss{Loss::kCauchy, 0.1});
+  SchurSolver solver(problem, active, LinearSolverType::kDense, 600, 1);
+  LmOptions options;
+  options.function_tolerance = 1e-12;
+  // The truth is near the minimum; from there the survey converges first.
+  State start = test.truth;
+  levenberg_marquardt(problem, active, second_order, solver, options, &start, &irls);
+  for (int k : {40, 41, 200}) {
+    start.position[k] += Vec2(3.0, -2.6);
+  }
+  options.settle_outlying_cycles = true;
+  State settled = start;
+  const LmResult with =
+      levenberg_marquardt(problem, active, second_order, solver, options, &settled, &irls);
+  options.settle_outlying_cycles = false;
+  State plain = start;
+  const LmResult without =
+      levenberg_marquardt(problem, active, second_order, solver, options, &plain, &irls);
+  ASSERT_EQ(with.termination, TerminationType::kConvergence) << with.message;
+  ASSERT_EQ(without.termination, TerminationType::kConvergence) << without.message;
+  EXPECT_NEAR(with.final_cost, without.final_cost, 1e-9 * without.final_cost);
+  EXPECT_LT(max_error(problem, settled, plain), 1e-5);
+  EXPECT_LT(with.iterations, without.iterations);
+  std::printf("[figures] LM iterations with three cycles 4 m off: %d settling them, %d without\n",
+              with.iterations, without.iterations);
+}
+
 TEST(RangeObjectiveTest, LevenbergMarquardtConvergesToTruthOnNoiseFreeProblem) {
   const TestProblem test =
       make_problem({.transponders = 6, .cycles = 40, .visible = 4, .seed = 51});

@@ -105,6 +105,42 @@ void hold_back_worse_cycles(const Objective& objective, const ActiveSet& active,
   }
 }
 
+// A screening's tail on the port was a handful of cycles in curved valleys
+// (three or four transponders nearly in line, or one near): from its third
+// iteration on, 2-20 cycles moved by more than a centimetre per step (up to
+// 2 m) while no transponder moved by a tenth of a millimetre, and each whole
+// drive iteration took them a little further along. Iterated alone, the
+// transponders held, such a cycle reaches its own minimum in a few cheap
+// steps. Returns whether any moved.
+bool settle_outlying_cycles(const Objective& objective, const ActiveSet& active,
+                            const std::vector<Vec2>& dB, State* state) {
+  constexpr double kOutlyingFactor = 10.0;
+  double sum = 0.0;
+  int count = 0;
+  for (std::size_t k = 0; k < dB.size(); ++k) {
+    if (active.position_active[k] != 0) {
+      sum += dB[k].squaredNorm();
+      ++count;
+    }
+  }
+  if (count == 0 || !(sum > 0.0)) {
+    return false;
+  }
+  const double threshold = kOutlyingFactor * std::sqrt(sum / count);
+  bool moved = false;
+  for (std::size_t k = 0; k < dB.size(); ++k) {
+    if (active.position_active[k] == 0 || !(dB[k].norm() > threshold)) {
+      continue;
+    }
+    Vec2 position = state->position[k];
+    if (objective.settle_position(*state, active, static_cast<int>(k), &position)) {
+      state->position[k] = position;
+      moved = true;
+    }
+  }
+  return moved;
+}
+
 }  // namespace
 
 double max_abs_gradient(const BlockSystem& system, const ActiveSet& active) {
@@ -247,6 +283,10 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
       if (accepted) {
         std::swap(state->transponder, candidate.transponder);
         std::swap(state->position, candidate.position);
+        if (options.settle_outlying_cycles &&
+            settle_outlying_cycles(objective, active, dB, state)) {
+          new_cost = objective.cost(*state, active);
+        }
         const double decrease = cost - new_cost;
         cost = new_cost;
         result.final_cost = cost;

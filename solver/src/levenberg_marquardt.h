@@ -32,6 +32,14 @@ struct LmOptions {
   // step, or to where it was (given the step's transponders a cycle's cost
   // depends on its own position alone).
   bool hold_back_worse_cycles = true;
+  // After an accepted step, the cycles whose step was far longer than the
+  // drive's (ten times the RMS step length) are iterated alone to their own
+  // minimum, the transponders held (Objective::settle_position; Ceres calls
+  // it embedded point iterations). On in solve()'s refinements of the whole
+  // drive, whose tails it shortens; not in the start values' growth, where
+  // it moved the loop rows of the real-world table (loop 5 1.08 -> 1.12x
+  // the bound) for no time gained (docs/performance.md, stop 24).
+  bool settle_outlying_cycles = false;
 };
 
 struct LmResult {

@@ -71,6 +71,65 @@ double RangeObjective::cycle_cost(const State& state, const ActiveSet& active, i
   return 0.5 * total.total();
 }
 
+bool RangeObjective::settle_position(const State& state, const ActiveSet& active, int k,
+                                     Vec2* position) const {
+  // A cycle alone is cheap to iterate to its minimum: a few ranges each. Its
+  // IRLS model majorises the robust loss, so from a settled transponder set
+  // the steps rarely fail; a failed one is retried more damped.
+  constexpr int kIterations = 20;
+  constexpr double kRelativeDecrease = 1e-12;
+  Vec2 point = *position;
+  double current = cycle_cost(state, active, k, point);
+  if (!std::isfinite(current)) {
+    return false;
+  }
+  bool moved = false;
+  double lambda = 1e-4;
+  for (int iteration = 0; iteration < kIterations && lambda < 1e8; ++iteration) {
+    Mat2 normal = Mat2::Zero();
+    Vec2 gradient = Vec2::Zero();
+    for (int o = problem_.cycle_begin[k]; o < problem_.cycle_begin[k + 1]; ++o) {
+      if (active.obs_used[o] == 0) {
+        continue;
+      }
+      const Observation& obs = problem_.obs[o];
+      const Vec2 d = state.transponder[obs.transponder] - point;
+      const double dz = problem_.height_difference[obs.transponder];
+      const double range = std::sqrt(d.squaredNorm() + dz * dz);
+      const double e = range - obs.range_m;
+      const double w = loss_.residual_weight(e);
+      const Vec2 u = d / std::max(range, 1e-9);
+      normal += w * u * u.transpose();
+      gradient -= w * e * u;
+    }
+    Mat2 damped = normal;
+    damped(0, 0) += lambda * std::max(std::abs(normal(0, 0)), 1e-6);
+    damped(1, 1) += lambda * std::max(std::abs(normal(1, 1)), 1e-6);
+    Vec2 step;
+    if (!solve_spd(damped, -gradient, &step, 1e-12)) {
+      return moved;
+    }
+    const Vec2 candidate = point + step;
+    const double cost = cycle_cost(state, active, k, candidate);
+    if (!(cost < current)) {
+      lambda *= 10.0;
+      continue;
+    }
+    const double decrease = current - cost;
+    point = candidate;
+    current = cost;
+    moved = true;
+    lambda = std::max(lambda / 10.0, 1e-12);
+    if (decrease <= kRelativeDecrease * current) {
+      break;
+    }
+  }
+  if (moved) {
+    *position = point;
+  }
+  return moved;
+}
+
 // Priors are Gaussian, not robust: a prior the ranges contradict must pull
 // visibly (and be named by the known-coordinate check), not be quietly
 // down-weighted into the loss's tail.

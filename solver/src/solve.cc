@@ -92,6 +92,7 @@ internal::LmResult run_refinement(
   lm.max_iterations = options.max_iterations;
   lm.function_tolerance = options.function_tolerance;
   lm.parameter_tolerance = options.parameter_tolerance;
+  lm.settle_outlying_cycles = true;
   const bool seed = objective == Objective::kSeed;
   // The seed objective holds the known coordinates by its quartic penalty, not by elimination.
   const ActiveSet active = ActiveSet::from_state(problem, *state, allowed, /*fix_known=*/!seed);
