@@ -255,6 +255,53 @@ TEST(SchurSolverTest, RangeObjectiveStepMatchesFullSparseSolve) {
   }
 }
 
+// The known-coordinate check frees one known coordinate at a time in one
+// active set and tells the solver. Each step must be the full system's
+// reference and a freshly made solver's, for the dense reduced solver (made
+// for its free set), CHOLMOD (kept) and the automatic choice crossing its
+// dense limit both ways.
+TEST(SchurSolverTest, AFreedCoordinateIsSolvedAsByAFreshSolver) {
+  const PartialSystem s = make_partial(0.3, /*keep_known=*/true, 11);
+  const Problem& problem = s.test.problem;
+  ActiveSet active = ActiveSet::from_state(problem, s.state, s.allowed, /*fix_known=*/true);
+  const RangeObjective objective(problem, RobustLoss{Loss::kCauchy, 0.1});
+  BlockSystem system;
+  objective.linearize(s.state, active, &system);
+  const int free_coordinates = static_cast<int>(
+      std::count(active.transponder_free.begin(), active.transponder_free.end(), 1));
+  ASSERT_EQ(active.transponder_free[0], 0);  // transponder 1's x is known
+  struct Case {
+    LinearSolverType type;
+    const char* held;   // the solver's name with the coordinate held
+    const char* freed;  // and freed
+  };
+  for (const Case& c : {Case{LinearSolverType::kDense, "dense", "dense"},
+                        Case{LinearSolverType::kCholmod, "cholmod", "cholmod"},
+                        Case{LinearSolverType::kAutomatic, "dense", "cholmod"}}) {
+    SCOPED_TRACE(c.freed);
+    active.transponder_free[0] = 0;
+    // The automatic choice is dense up to the free coordinates held, CHOLMOD beyond.
+    SchurSolver reused(problem, active, c.type, free_coordinates, 1);
+    for (const int free : {1, 0, 1}) {
+      active.transponder_free[0] = static_cast<char>(free);
+      reused.free_coordinates_changed();
+      EXPECT_STREQ(reused.linear_solver_name(), free != 0 ? c.freed : c.held);
+      SchurSolver fresh(problem, active, c.type, free_coordinates, 1);
+      std::vector<Vec2> dT;
+      std::vector<Vec2> dB;
+      std::vector<Vec2> fresh_dT;
+      std::vector<Vec2> fresh_dB;
+      ASSERT_TRUE(reused.solve(system, 1e-3, &dT, &dB));
+      ASSERT_TRUE(fresh.solve(system, 1e-3, &fresh_dT, &fresh_dB));
+      const Eigen::VectorXd step = concatenate(dT, dB);
+      EXPECT_LT(relative_error(step, reference_step(problem, active, system, 1e-3)), 1e-9);
+      EXPECT_LT(relative_error(step, concatenate(fresh_dT, fresh_dB)), 1e-14);
+      EXPECT_EQ(dT[0](0) != 0.0, free != 0);
+      expect_zero_where_not_estimated(problem, active, dT, dB);
+    }
+  }
+}
+
 TEST(SchurSolverTest, DampingChangesTheStep) {
   // Guards the comparison above: if lambda were ignored, the two steps would be equal and the
   // damped reference could not tell.

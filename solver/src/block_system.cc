@@ -144,7 +144,7 @@ void WorkerPool::loop(int worker) {
 
 SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, LinearSolverType type,
                          int dense_limit, int threads)
-    : problem_(problem), active_(active) {
+    : problem_(problem), active_(active), type_(type), dense_limit_(dense_limit) {
   threads_ = thread_count(threads);
   const auto active_cycles =
       std::count_if(active.position_active.begin(), active.position_active.end(),
@@ -203,14 +203,30 @@ SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, Linear
   partial_rhs_.resize(threads_);
   partial_wc_.assign(threads_, std::vector<Mat2>(max_cycle_obs_));
   worker_ok_.assign(threads_, 1);
+  choose_reduced_solver();
+}
+
+void SchurSolver::choose_reduced_solver() {
   const int free_coordinates = static_cast<int>(
-      std::count(active.transponder_free.begin(), active.transponder_free.end(), 1));
-  bool use_dense = type == LinearSolverType::kDense;
-  if (type == LinearSolverType::kAutomatic) {
-    use_dense = free_coordinates <= dense_limit;
+      std::count(active_.transponder_free.begin(), active_.transponder_free.end(), 1));
+  bool use_dense = type_ == LinearSolverType::kDense;
+  if (type_ == LinearSolverType::kAutomatic) {
+    use_dense = free_coordinates <= dense_limit_;
   }
-  reduced_ = use_dense ? make_dense_reduced_solver(2 * p, pair_of_slot_, active_.transponder_free)
-                       : make_cholmod_reduced_solver(2 * p, pair_of_slot_);
+  const int dimension = 2 * problem_.num_transponders();
+  if (use_dense) {
+    // Factorises the free coordinates alone: made for the free set it is given.
+    reduced_ = make_dense_reduced_solver(dimension, pair_of_slot_, active_.transponder_free);
+  } else if (reduced_ == nullptr || reduced_uses_free_set_) {
+    // Its pattern holds every pair's whole block, fixed coordinates as
+    // identity rows, so its symbolic analysis does not depend on the free set.
+    reduced_ = make_cholmod_reduced_solver(dimension, pair_of_slot_);
+  }
+  reduced_uses_free_set_ = use_dense;
+}
+
+void SchurSolver::free_coordinates_changed() {
+  choose_reduced_solver();
 }
 
 SchurSolver::~SchurSolver() = default;

@@ -115,15 +115,26 @@ class SchurSolver {
 
   const char* linear_solver_name() const;
 
+  // The ActiveSet this solver was made on has changed its transponder_free
+  // (its positions and observations as they were): the reduced system's
+  // solver is chosen again, and made again where it depends on the free set.
+  // The known-coordinate check frees one known coordinate at a time over the
+  // same drive, and its first looks were a third constructions.
+  void free_coordinates_changed();
+
   // The threads the per-cycle loops are split over; nullptr where the drive is
   // too short to pay for them. For the objective's linearisation and cost.
   WorkerPool* workers() const { return pool_.get(); }
 
  private:
   bool reduce(const BlockSystem& system, double lambda);
+  void choose_reduced_solver();
 
   const Problem& problem_;
   const ActiveSet& active_;
+  LinearSolverType type_;
+  int dense_limit_;
+  bool reduced_uses_free_set_ = false;
   int threads_;
   std::unique_ptr<WorkerPool> pool_;  // only for drives long enough to pay for it
   int num_pairs_ = 0;

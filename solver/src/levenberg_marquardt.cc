@@ -299,7 +299,11 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
           result.message = "function tolerance reached";
           return result;
         }
-        model->linearize(*state, active, &system);
+        // The last iteration's linearisation would feed no step (the
+        // known-coordinate check's first looks are single iterations).
+        if (iteration < options.max_iterations) {
+          model->linearize(*state, active, &system);
+        }
       } else {
         lambda *= nu;
         nu *= 2.0;

@@ -79,6 +79,16 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 // for, 4 the one measured.
 constexpr double kScreenShorterScaleFactor = 4.0;
 
+// The LM options of solve()'s refinements of the whole drive.
+internal::LmOptions refinement_lm_options(const SolveOptions& options) {
+  internal::LmOptions lm;
+  lm.max_iterations = options.max_iterations;
+  lm.function_tolerance = options.function_tolerance;
+  lm.parameter_tolerance = options.parameter_tolerance;
+  lm.settle_outlying_cycles = true;
+  return lm;
+}
+
 // Refines with `objective` over the allowed ranges. The screening passes use
 // the robust range objective whatever the user chose, one-sided; the final
 // pass uses the chosen objective and loss, symmetric: the one-sided loss is
@@ -88,11 +98,7 @@ internal::LmResult run_refinement(
     const Problem& problem, const SolveOptions& options, Objective objective, Loss loss,
     const std::vector<char>& allowed, double sigma, State* state, std::string* solver_name,
     bool one_sided = false, internal::LossCurvature curvature = internal::LossCurvature::kIrls) {
-  internal::LmOptions lm;
-  lm.max_iterations = options.max_iterations;
-  lm.function_tolerance = options.function_tolerance;
-  lm.parameter_tolerance = options.parameter_tolerance;
-  lm.settle_outlying_cycles = true;
+  const internal::LmOptions lm = refinement_lm_options(options);
   const bool seed = objective == Objective::kSeed;
   // The seed objective holds the known coordinates by its quartic penalty, not by elimination.
   const ActiveSet active = ActiveSet::from_state(problem, *state, allowed, /*fix_known=*/!seed);
@@ -749,6 +755,22 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
   screen_options.max_iterations = std::min(options.max_iterations, kKnownScreenIterations);
   SolveOptions look_options = options;
   look_options.max_iterations = std::min(options.max_iterations, kKnownFirstLookIterations);
+  // Every first look is run_refinement's range refinement of the solved
+  // survey on the same ranges, one coordinate freed: one active set and one
+  // Schur solver serve them all, the coordinate freed in both in turn (on
+  // the port a constructed solver was 55 ms of each look's 190 ms).
+  ActiveSet look_active = ActiveSet::from_state(freed, solved, allowed, /*fix_known=*/true);
+  internal::SchurSolver look_solver(freed, look_active, look_options.linear_solver,
+                                    look_options.dense_limit, look_options.threads);
+  const internal::RangeObjective look_objective(
+      freed, internal::RobustLoss{Loss::kCauchy, look_options.loss_scale_sigmas * sigma},
+      look_solver.workers());
+  const internal::LmOptions look_lm = refinement_lm_options(look_options);
+  auto set_look_free = [&](int t, int axis) {
+    look_active.transponder_free[2 * t + axis] =
+        solved.transponder_active[t] != 0 && !freed.held(t, axis) ? 1 : 0;
+    look_solver.free_coordinates_changed();
+  };
   for (int t = 0; t < problem.num_transponders(); ++t) {
     for (int axis = 0; axis < 2; ++axis) {
       if (!problem.fixed[t][axis] || solved.transponder_active[t] == 0) {
@@ -757,11 +779,11 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
       // A prior is freed with its residual: the ranges alone place the coordinate.
       freed.fixed[t][axis] = false;
       freed.prior_weight[t][axis] = 0.0;
+      set_look_free(t, axis);
       std::string solver_name;
       State state = solved;
-      const internal::LmResult look =
-          run_refinement(freed, look_options, Objective::kRange, Loss::kCauchy, allowed, sigma,
-                         &state, &solver_name);
+      const internal::LmResult look = internal::levenberg_marquardt(
+          freed, look_active, look_objective, look_solver, look_lm, &state);
       const bool cleared =
           look.termination != TerminationType::kFailure && state.transponder[t].allFinite() &&
           std::abs(state.transponder[t](axis) - problem.known[t](axis)) <= 0.25 * limit;
@@ -778,6 +800,7 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
       }
       freed.fixed[t][axis] = true;
       freed.prior_weight[t][axis] = problem.prior_weight[t][axis];
+      set_look_free(t, axis);
       if (cleared || lm.termination == TerminationType::kFailure ||
           !state.transponder[t].allFinite()) {
         continue;
