@@ -119,7 +119,7 @@ class SchurSolver {
   // (its positions and observations as they were): the reduced system's
   // solver is chosen again, and made again where it depends on the free set.
   // The known-coordinate check frees one known coordinate at a time over the
-  // same drive, and its first looks were a third constructions.
+  // same drive: a third of each first look was the solver's construction.
   void free_coordinates_changed();
 
   // The threads the per-cycle loops are split over; nullptr where the drive is

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <memory>
 #include <numeric>
 
 #include "ambiguity.h"
@@ -449,11 +450,11 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     }
     // Reflections only lengthen a range: a cycle placed where a reflection
     // fits and a clean range does not is placed again, the whole drive
-    // screened after the first round, and what changed tested again until no
-    // cycle moves. Not over priors: a
-    // prior held wrong (a moved transponder) makes its ranges look like
-    // reflections on one side of it, the cycles are placed to fit the
-    // prior, and the prior check after the solve no longer sees it
+    // screened after the first round, and what changed tested again until
+    // no cycle moves. Not over priors: a prior held wrong (a moved
+    // transponder) makes its ranges look like reflections on one side of
+    // it, the cycles are placed to fit the prior, and the prior check after
+    // the solve no longer sees it
     // (PriorSolve.APriorFarOffTheRangesIsNamed).
     internal::ReflectionTestOptions reflection;
     reflection.long_sigmas = options.reject_sigmas;
@@ -757,19 +758,27 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
   look_options.max_iterations = std::min(options.max_iterations, kKnownFirstLookIterations);
   // Every first look is run_refinement's range refinement of the solved
   // survey on the same ranges, one coordinate freed: one active set and one
-  // Schur solver serve them all, the coordinate freed in both in turn (on
-  // the port a constructed solver was 55 ms of each look's 190 ms).
-  ActiveSet look_active = ActiveSet::from_state(freed, solved, allowed, /*fix_known=*/true);
-  internal::SchurSolver look_solver(freed, look_active, look_options.linear_solver,
-                                    look_options.dense_limit, look_options.threads);
-  const internal::RangeObjective look_objective(
-      freed, internal::RobustLoss{Loss::kCauchy, look_options.loss_scale_sigmas * sigma},
-      look_solver.workers());
+  // Schur solver, made at the first look, serve them all, the coordinate
+  // freed in both in turn (on the port a constructed solver was 55 ms of
+  // each look's 190 ms).
+  ActiveSet look_active;
+  std::unique_ptr<internal::SchurSolver> look_solver;
+  std::unique_ptr<internal::RangeObjective> look_objective;
   const internal::LmOptions look_lm = refinement_lm_options(look_options);
   auto set_look_free = [&](int t, int axis) {
+    if (look_solver == nullptr) {
+      look_active = ActiveSet::from_state(freed, solved, allowed, /*fix_known=*/true);
+      look_solver =
+          std::make_unique<internal::SchurSolver>(freed, look_active, look_options.linear_solver,
+                                                  look_options.dense_limit, look_options.threads);
+      look_objective = std::make_unique<internal::RangeObjective>(
+          freed, internal::RobustLoss{Loss::kCauchy, look_options.loss_scale_sigmas * sigma},
+          look_solver->workers());
+      return;
+    }
     look_active.transponder_free[2 * t + axis] =
         solved.transponder_active[t] != 0 && !freed.held(t, axis) ? 1 : 0;
-    look_solver.free_coordinates_changed();
+    look_solver->free_coordinates_changed();
   };
   for (int t = 0; t < problem.num_transponders(); ++t) {
     for (int axis = 0; axis < 2; ++axis) {
@@ -783,7 +792,7 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
       std::string solver_name;
       State state = solved;
       const internal::LmResult look = internal::levenberg_marquardt(
-          freed, look_active, look_objective, look_solver, look_lm, &state);
+          freed, look_active, *look_objective, *look_solver, look_lm, &state);
       const bool cleared =
           look.termination != TerminationType::kFailure && state.transponder[t].allFinite() &&
           std::abs(state.transponder[t](axis) - problem.known[t](axis)) <= 0.25 * limit;
