@@ -111,9 +111,10 @@ void hold_back_worse_cycles(const Objective& objective, const ActiveSet& active,
 // 2 m) while no transponder moved by a tenth of a millimetre, and each whole
 // drive iteration took them a little further along. Iterated alone, the
 // transponders held, such a cycle reaches its own minimum in a few cheap
-// steps. Returns whether any moved.
-bool settle_outlying_cycles(const Objective& objective, const ActiveSet& active,
-                            const std::vector<Vec2>& dB, State* state) {
+// steps. Returns the cost they gained (a cycle's share is all its position
+// changes), 0 where none moved.
+double settle_outlying_cycles(const Objective& objective, const ActiveSet& active,
+                              const std::vector<Vec2>& dB, State* state) {
   constexpr double kOutlyingFactor = 10.0;
   double sum = 0.0;
   int count = 0;
@@ -124,21 +125,23 @@ bool settle_outlying_cycles(const Objective& objective, const ActiveSet& active,
     }
   }
   if (count == 0 || !(sum > 0.0)) {
-    return false;
+    return 0.0;
   }
   const double threshold = kOutlyingFactor * std::sqrt(sum / count);
-  bool moved = false;
+  double gained = 0.0;
   for (std::size_t k = 0; k < dB.size(); ++k) {
     if (active.position_active[k] == 0 || !(dB[k].norm() > threshold)) {
       continue;
     }
+    const int cycle = static_cast<int>(k);
     Vec2 position = state->position[k];
-    if (objective.settle_position(*state, active, static_cast<int>(k), &position)) {
+    if (objective.settle_position(*state, active, cycle, &position)) {
+      gained += objective.cycle_cost(*state, active, cycle, state->position[k]) -
+                objective.cycle_cost(*state, active, cycle, position);
       state->position[k] = position;
-      moved = true;
     }
   }
-  return moved;
+  return gained;
 }
 
 }  // namespace
@@ -283,9 +286,8 @@ LmResult levenberg_marquardt(const Problem& problem, const ActiveSet& active,
       if (accepted) {
         std::swap(state->transponder, candidate.transponder);
         std::swap(state->position, candidate.position);
-        if (options.settle_outlying_cycles &&
-            settle_outlying_cycles(objective, active, dB, state)) {
-          new_cost = objective.cost(*state, active);
+        if (options.settle_outlying_cycles) {
+          new_cost -= settle_outlying_cycles(objective, active, dB, state);
         }
         const double decrease = cost - new_cost;
         cost = new_cost;
