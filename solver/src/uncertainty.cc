@@ -2,6 +2,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 #include "block_system.h"
@@ -80,16 +81,25 @@ double error_radius(const Mat2& covariance, double probability) {
   if (l2 <= 0.0) {
     return 0.0;
   }
-  // P(|e| <= r) = 1/(2 pi) \int (1 - exp(-r^2 / (2 (l1 cos^2 + l2 sin^2)))) dphi
+  // P(|e| <= r) = 1/(2 pi) \int (1 - exp(-r^2 / (2 (l1 cos^2 + l2 sin^2)))) dphi,
+  // by the midpoint rule at 256 angles. The integrand has period pi and is
+  // even about pi / 2, so the first quarter's 64 angles sum to a quarter of
+  // it; their variances are taken once, not in every bisection step (the
+  // sines, cosines and exponentials of 256 angles in each of its 35 steps
+  // were 0.18 s of a port-sized survey's 604 transponders).
+  constexpr int kSteps = 256;
+  constexpr int kQuarterSteps = kSteps / 4;
+  std::array<double, kQuarterSteps> variance_at{};
+  for (int i = 0; i < kQuarterSteps; ++i) {
+    const double phi = (i + 0.5) * 2.0 * kPi / kSteps;
+    variance_at[i] = l1 * std::cos(phi) * std::cos(phi) + l2 * std::sin(phi) * std::sin(phi);
+  }
   auto coverage = [&](double r) {
-    constexpr int kSteps = 256;
     double sum = 0.0;
-    for (int i = 0; i < kSteps; ++i) {
-      const double phi = (i + 0.5) * 2.0 * kPi / kSteps;
-      const double q = l1 * std::cos(phi) * std::cos(phi) + l2 * std::sin(phi) * std::sin(phi);
+    for (const double q : variance_at) {
       sum += q > 0.0 ? 1.0 - std::exp(-r * r / (2.0 * q)) : 1.0;
     }
-    return sum / kSteps;
+    return sum / kQuarterSteps;
   };
   double lo = 0.0;
   double hi = 3.0 * std::sqrt(l2) * std::sqrt(-2.0 * std::log(1.0 - probability));
