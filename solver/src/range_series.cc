@@ -79,32 +79,57 @@ LocalFit fit_around(const std::vector<Point>& points, const std::vector<double>&
   // Quadratic with neighbours on both sides; linear where the series starts or ends.
   const int degree = (left >= 2 && right >= 2 && left + right >= 5) ? 2 : 1;
   const double h = 1.1 * span;
-  Eigen::Matrix3d normal = Eigen::Matrix3d::Zero();
+  // The normal equations by the moments of u, each accumulated once: this
+  // loop runs ten times per range and reweighting pass (the port: 4.9
+  // million fits), and the outer product of the basis filled all nine
+  // entries of the 3 x 3 every time.
+  double m0 = 0.0;
+  double m1 = 0.0;
+  double m2 = 0.0;
+  double m3 = 0.0;
+  double m4 = 0.0;
   Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
   for (std::size_t j = lo; j <= hi; ++j) {
     if (j == i || weight[j] <= 0.0) {
       continue;
     }
     const double u = (points[j].time - t0) / h;
-    // By products, not std::pow: this loop runs ten times per range and
-    // reweighting pass, and the two pow calls were most of its cost.
+    // By products, not std::pow: the two pow calls were most of this loop's cost.
     const double a = std::abs(u);
     const double b = 1.0 - a * a * a;
     const double tricube = b * b * b;
     const double w = tricube * weight[j];
-    const Eigen::Vector3d basis(1.0, u, degree == 2 ? u * u : 0.0);
-    normal += w * basis * basis.transpose();
-    rhs += w * basis * points[j].range;
+    const double wu = w * u;
+    const double wuu = wu * u;
+    m0 += w;
+    m1 += wu;
+    m2 += wuu;
+    m3 += wuu * u;
+    m4 += wuu * u * u;
+    rhs += Eigen::Vector3d(w, wu, wuu) * points[j].range;
     ++fit.support;
   }
-  if (degree == 1) {
-    normal(2, 2) = 1.0;
+  Eigen::Matrix3d normal;
+  if (degree == 2) {
+    normal << m0, m1, m2, m1, m2, m3, m2, m3, m4;
+  } else {
+    normal << m0, m1, 0.0, m1, m2, 0.0, 0.0, 0.0, 1.0;
+    rhs(2) = 0.0;
   }
-  const Eigen::LDLT<Eigen::Matrix3d> ldlt(normal);
-  if (ldlt.info() != Eigen::Success || reciprocal_condition(normal) < 1e-10) {
+  // The cofactor inverse serves the condition test and the solve: positive
+  // definite and conditioned as the test asks, the 3 x 3 needs no
+  // factorisation (Eigen's LDLT beside it was a third of the fit).
+  const double determinant = normal.determinant();
+  if (!(m0 > 0.0) || !(determinant > 0.0) || !std::isfinite(determinant)) {
     return fit;
   }
-  const Eigen::Vector3d c = ldlt.solve(rhs);
+  const Eigen::Matrix3d inverse = normal.inverse();
+  const double norm = normal.cwiseAbs().colwise().sum().maxCoeff();
+  const double inverse_norm = inverse.cwiseAbs().colwise().sum().maxCoeff();
+  if (!(norm * inverse_norm > 0.0) || !(1.0 / (norm * inverse_norm) >= 1e-10)) {
+    return fit;
+  }
+  const Eigen::Vector3d c = inverse * rhs;
   if (!c.allFinite()) {
     return fit;
   }
