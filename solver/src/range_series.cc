@@ -11,18 +11,27 @@
 
 namespace lprcal::internal {
 
+namespace {
+
+// 1 / (|m|_1 |m^-1|_1) from an inverse already at hand.
+double reciprocal_condition(const Eigen::Matrix3d& m, const Eigen::Matrix3d& inverse) {
+  const double norm = m.cwiseAbs().colwise().sum().maxCoeff();
+  const double inverse_norm = inverse.cwiseAbs().colwise().sum().maxCoeff();
+  return norm > 0.0 && std::isfinite(inverse_norm) ? 1.0 / (norm * inverse_norm) : 0.0;
+}
+
+}  // namespace
+
 // The exact reciprocal 1-norm condition number of a 3 x 3, by its cofactor
 // inverse. Eigen's LDLT::rcond() estimates the same by repeated solves; for a
 // 3 x 3 the estimate cost more than the fit (a quarter of the full port's
 // range-series filter, which fits every range in every reweighting pass).
 double reciprocal_condition(const Eigen::Matrix3d& m) {
-  const double norm = m.cwiseAbs().colwise().sum().maxCoeff();
   const double determinant = m.determinant();
-  if (!(norm > 0.0) || determinant == 0.0 || !std::isfinite(determinant)) {
+  if (determinant == 0.0 || !std::isfinite(determinant)) {
     return 0.0;
   }
-  const double inverse_norm = m.inverse().cwiseAbs().colwise().sum().maxCoeff();
-  return std::isfinite(inverse_norm) ? 1.0 / (norm * inverse_norm) : 0.0;
+  return reciprocal_condition(m, m.inverse());
 }
 
 namespace {
@@ -120,13 +129,11 @@ LocalFit fit_around(const std::vector<Point>& points, const std::vector<double>&
   // definite and conditioned as the test asks, the 3 x 3 needs no
   // factorisation (Eigen's LDLT beside it was a third of the fit).
   const double determinant = normal.determinant();
-  if (!(m0 > 0.0) || !(determinant > 0.0) || !std::isfinite(determinant)) {
+  if (!(determinant > 0.0) || !std::isfinite(determinant)) {
     return fit;
   }
   const Eigen::Matrix3d inverse = normal.inverse();
-  const double norm = normal.cwiseAbs().colwise().sum().maxCoeff();
-  const double inverse_norm = inverse.cwiseAbs().colwise().sum().maxCoeff();
-  if (!(norm * inverse_norm > 0.0) || !(1.0 / (norm * inverse_norm) >= 1e-10)) {
+  if (!(reciprocal_condition(normal, inverse) >= 1e-10)) {
     return fit;
   }
   const Eigen::Vector3d c = inverse * rhs;
