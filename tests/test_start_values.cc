@@ -216,6 +216,50 @@ TEST(ThinnedStart, ThePlacedCyclesDoNotDependOnTheThreads) {
   EXPECT_LT(errors[errors.size() * 99 / 100], 0.3) << "99th percentile of the placed cycles' error";
 }
 
+// A cycle between a thinned start's with one reflected range among five or
+// more agrees with its neighbours' line but for that range, and is placed
+// from the line without a multilateration: the robust fit from the line
+// must still put it where its clean ranges do (a least-squares fit would
+// follow the 1.5 m reflection by decimetres).
+TEST(ThinnedStart, ACycleWithOneReflectedRangeIsPlacedWhereItsCleanRangesAre) {
+  const Simulation simulation = port_route();
+  Problem problem = build_problem(simulation.drive, simulation.site);
+  const std::vector<char> allowed(problem.num_obs(), 1);
+  const double sigma = simulation.site.range_sigma_m;
+  State thinned = testing::true_state(problem, simulation);
+  std::vector<char> reflected(problem.num_cycles(), 0);
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (k % 3 == 0) {
+      continue;
+    }
+    thinned.position_active[k] = 0;
+    thinned.position[k] = Vec2::Zero();
+    if (problem.cycle_begin[k + 1] - problem.cycle_begin[k] >= 5) {
+      problem.obs[problem.cycle_begin[k] + k % 5].range_m += 1.5;
+      reflected[k] = 1;
+    }
+  }
+  locate_missing_positions(problem, allowed, sigma, &thinned, true, 2);
+  const std::map<long long, Vec2> trajectory = by_key(simulation.truth_trajectory);
+  std::vector<double> errors;
+  int unplaced = 0;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (reflected[k] == 0) {
+      continue;
+    }
+    if (thinned.position_active[k] == 0) {
+      ++unplaced;
+      continue;
+    }
+    errors.push_back((thinned.position[k] - trajectory.at(problem.cycle_ids[k])).norm());
+  }
+  ASSERT_GT(errors.size(), 1000u);
+  EXPECT_LT(unplaced, static_cast<int>(errors.size()) / 100);
+  std::sort(errors.begin(), errors.end());
+  EXPECT_LT(errors[errors.size() / 2], 2.0 * sigma) << "median error of the reflected cycles";
+  EXPECT_LT(errors[errors.size() * 99 / 100], 0.15) << "99th percentile";
+}
+
 // The mirror test flips a transponder put at its mirror image back, and the
 // same ones on one thread as on two: each transponder is re-fitted alone.
 TEST(MirrorTest, FlipsAMirroredTransponderBackOnAnyNumberOfThreads) {

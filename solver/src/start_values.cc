@@ -1748,7 +1748,12 @@ int locate_missing_positions(const Problem& problem, const std::vector<char>& al
       bool found = false;
       Vec2 point = Vec2::Zero();
       int score = 0;
-      if (!prediction_first || predicted_score < static_cast<int>(anchors.size())) {
+      // A cycle that agrees with its neighbours' line but for one range (the
+      // port's thinned start: a fifth of the cycles, mostly one reflection
+      // each) is placed there too; the multilateration could only prefer a
+      // point that fits the one range as well. Four ranges agreeing at least.
+      const int anchor_count = static_cast<int>(anchors.size());
+      if (!prediction_first || predicted_score < std::max(4, anchor_count - 1)) {
         const LocatedPoint located_point = locate_point(anchors, loss);
         if (located_point.ok) {
           found = true;

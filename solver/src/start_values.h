@@ -100,9 +100,10 @@ StartResult compute_start_values(const Problem& problem, const std::vector<char>
 // Places every cycle not yet located from the located transponders it
 // ranges, from where its neighbours' line puts it or by multilateration
 // alone, whichever more of its ranges agree with (three at least). With
-// `prediction_first`, a cycle whose every range agrees with the neighbours'
-// line is placed there without the multilateration: the cycles between a
-// thinned start's, whose neighbours are a cycle away. Returns the number
+// `prediction_first`, a cycle whose every range, or every range but one
+// (four at least), agrees with the neighbours' line is placed there without
+// the multilateration: the cycles between a thinned start's, whose
+// neighbours are a cycle away. Returns the number
 // placed. On `threads` (0: every core), in stretches of the drive; the
 // placements do not depend on the thread count.
 int locate_missing_positions(const Problem& problem, const std::vector<char>& allowed, double sigma,
