@@ -67,6 +67,34 @@ TEST(StartValueGrowth, ThePortGrowsByWindowsAndEveryTransponderIsNearTheTruth) {
       start.alignment.rms_m);
 }
 
+// The polish locates its transponders on the cores, each from positions
+// the loop does not move: the start on one thread and on three differs only
+// by the order of the refinements' sums, nowhere by a placement.
+TEST(StartValueGrowth, TheStartIsTheSameOnOneThreadAsOnThree) {
+  const Simulation simulation = port_route();
+  const Problem problem = build_problem(simulation.drive, simulation.site);
+  const std::vector<char> allowed(problem.num_obs(), 1);
+  StartOptions one_thread;
+  one_thread.threads = 1;
+  StartOptions three_threads = one_thread;
+  three_threads.threads = 3;
+  State one;
+  State three;
+  const StartResult start_one = compute_start_values(problem, allowed, one_thread, &one);
+  const StartResult start_three = compute_start_values(problem, allowed, three_threads, &three);
+  ASSERT_TRUE(start_one.ok) << start_one.message;
+  ASSERT_TRUE(start_three.ok) << start_three.message;
+  EXPECT_EQ(one.transponder_active, three.transponder_active);
+  EXPECT_EQ(one.position_active, three.position_active);
+  double worst = 0.0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    if (one.transponder_active[t] != 0) {
+      worst = std::max(worst, (one.transponder[t] - three.transponder[t]).norm());
+    }
+  }
+  EXPECT_LT(worst, 1e-6) << "largest difference of a transponder between the thread counts";
+}
+
 TEST(StartCycleStride, ThinsOnlyDrivesLongerThanTwiceTheTarget) {
   EXPECT_EQ(start_cycle_stride(20000, 604, 20000), 1) << "the port route in 20 000 cycles";
   EXPECT_EQ(start_cycle_stride(39999, 30, 20000), 1);

@@ -1372,48 +1372,61 @@ class Grower {
   // little, which moves no minimum of its ranges far; locating every
   // transponder from its thousand positions in every pass cost 0.8 G of the
   // loop's 16 G instructions.
+  //
+  // The transponders are located on the cores: each from the positions alone,
+  // which this loop does not move, writing only its own entries (on the port
+  // the first pass's 600 multilaterations were 0.25 s on one core).
   void polish(int max_passes) {
     const int p = problem_.num_transponders();
     std::vector<char> relocate(p, 1);
     std::vector<std::size_t> anchors_at_locate(p, 0);
-    for (int pass = 0; pass < max_passes; ++pass) {
-      int changed = 0;
-      for (int t = 0; t < problem_.num_transponders(); ++t) {
-        if (t == gauge_[0] || t == gauge_[1]) {
-          continue;
-        }
-        const std::vector<Anchor> anchors = position_anchors(t);
-        if (anchors.size() < 6) {
-          continue;
-        }
-        const bool active = state_.transponder_active[t] != 0;
-        if (!active) {
-          // New ones pass the growth's tests (spread, cross-range sigma) first.
-          changed += try_locate_transponder(t) ? 1 : 0;
-          continue;
-        }
-        const std::size_t before = anchors_at_locate[t];
-        if (relocate[t] == 0 &&
-            10 * std::max(anchors.size(), before) <= 11 * std::min(anchors.size(), before)) {
-          const PointFit current = fit_point(anchors, state_.transponder[t], loss_);
-          state_.transponder[t] = current.point;
-          continue;
-        }
-        const LocatedPoint located = locate_point(anchors, loss_);
-        if (!located.ok || located.best.median_abs_residual > accept_median_) {
-          continue;
-        }
-        relocate[t] = 0;
-        anchors_at_locate[t] = anchors.size();
-        const PointFit current = fit_point(anchors, state_.transponder[t], loss_);
-        if (located.best.cost < current.cost - decisive_cost()) {
-          state_.transponder[t] = located.best.point;
-          ++changed;
-        } else {
-          state_.transponder[t] = current.point;
-        }
-        side_uncertain_[t] = 0;
+    // Whether transponder t moved to a new place (or was located).
+    auto polish_transponder = [&](int t) {
+      if (t == gauge_[0] || t == gauge_[1]) {
+        return false;
       }
+      const std::vector<Anchor> anchors = position_anchors(t);
+      if (anchors.size() < 6) {
+        return false;
+      }
+      const bool active = state_.transponder_active[t] != 0;
+      if (!active) {
+        // New ones pass the growth's tests (spread, cross-range sigma) first.
+        return try_locate_transponder(t);
+      }
+      const std::size_t before = anchors_at_locate[t];
+      if (relocate[t] == 0 &&
+          10 * std::max(anchors.size(), before) <= 11 * std::min(anchors.size(), before)) {
+        const PointFit current = fit_point(anchors, state_.transponder[t], loss_);
+        state_.transponder[t] = current.point;
+        return false;
+      }
+      const LocatedPoint located = locate_point(anchors, loss_);
+      if (!located.ok || located.best.median_abs_residual > accept_median_) {
+        return false;
+      }
+      relocate[t] = 0;
+      anchors_at_locate[t] = anchors.size();
+      const PointFit current = fit_point(anchors, state_.transponder[t], loss_);
+      side_uncertain_[t] = 0;
+      if (located.best.cost < current.cost - decisive_cost()) {
+        state_.transponder[t] = located.best.point;
+        return true;
+      }
+      state_.transponder[t] = current.point;
+      return false;
+    };
+    WorkerPool pool(thread_count(threads_, p));
+    std::vector<int> moved_by(static_cast<std::size_t>(pool.size()), 0);
+    for (int pass = 0; pass < max_passes; ++pass) {
+      std::fill(moved_by.begin(), moved_by.end(), 0);
+      std::atomic<int> next{0};
+      pool.run(pool.size(), [&](int worker, int /*begin*/, int /*end*/) {
+        for (int t = next++; t < p; t = next++) {
+          moved_by[static_cast<std::size_t>(worker)] += polish_transponder(t) ? 1 : 0;
+        }
+      });
+      int changed = std::accumulate(moved_by.begin(), moved_by.end(), 0);
       for (int k = 0; k < problem_.num_cycles(); ++k) {
         const std::vector<Anchor> anchors =
             anchors_from_transponders(problem_, state_, visibility_.by_cycle[k]);
