@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 
 #include "block_system.h"
 
@@ -159,6 +160,15 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
       // Each subset is refitted on what it explains (twice), so one left-out
       // reflection can take a second, or a clean range come back, and the
       // placement is the fit of its explained ranges.
+      //
+      // What a subset's first fit explains decides the rest: the refits are
+      // least squares on that set from a point already near its fit. A
+      // subset whose first fit explains the same ranges as an earlier one's
+      // ends where that one did, and is not refitted again; most subsets
+      // left out a clean range that the first fit explains again (the port:
+      // 68 000 suspect cycles, up to 37 subsets each, three fits a subset).
+      std::vector<std::uint64_t> explained_sets;
+      const bool remember_sets = n <= 64;
       auto try_without = [&](int left_out_a, int left_out_b) {
         use.assign(ranged.size(), 1);
         if (left_out_a < 0) {
@@ -177,12 +187,21 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
             return;
           }
           int kept = 0;
+          std::uint64_t set = 0;
           for (std::size_t i = 0; i < ranged.size(); ++i) {
             use[i] = explained(ranged[i], point) ? 1 : 0;
             kept += use[i];
+            set |= static_cast<std::uint64_t>(use[i]) << i;
           }
           if (kept < 3) {
             return;
+          }
+          if (round == 0 && remember_sets) {
+            if (std::find(explained_sets.begin(), explained_sets.end(), set) !=
+                explained_sets.end()) {
+              return;
+            }
+            explained_sets.push_back(set);
           }
         }
         // The placement is the fit of what it explains.
