@@ -165,35 +165,26 @@ PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const 
                    int max_iterations, const Vec2& prior, double prior_weight) {
   PointFit fit;
   fit.point = start;
-  // The cost, and with h and g its Gauss-Newton Hessian and gradient; with_cost false skips
-  // the cost (known from the trial step that found the point).
-  auto evaluate = [&](const Vec2& p, Mat2* h, Vec2* g, bool with_cost = true) {
+  // The cost, with its Gauss-Newton Hessian h and gradient g.
+  auto evaluate = [&](const Vec2& p, Mat2* h, Vec2* g) {
     RhoSum rho(loss);
-    if (h != nullptr) {
-      h->setZero();
-      g->setZero();
-    }
+    h->setZero();
+    g->setZero();
     for (const Anchor& a : anchors) {
       const Vec2 d = p - a.point;
       const double range = std::sqrt(d.squaredNorm() + a.dz * a.dz);
       const double e = range - a.range_m;
-      if (with_cost) {
-        rho.add(e * e);
-      }
-      if (h != nullptr) {
-        const double w = loss.weight(e * e);
-        const Vec2 u = d / std::max(range, 1e-9);
-        *h += w * u * u.transpose();
-        *g += w * e * u;
-      }
+      rho.add(e * e);
+      const double w = loss.weight(e * e);
+      const Vec2 u = d / std::max(range, 1e-9);
+      *h += w * u * u.transpose();
+      *g += w * e * u;
     }
     double cost = 0.5 * rho.total();
     if (prior_weight > 0.0) {
       cost += 0.5 * prior_weight * (p - prior).squaredNorm();
-      if (h != nullptr) {
-        *h += prior_weight * Mat2::Identity();
-        *g += prior_weight * (p - prior);
-      }
+      *h += prior_weight * Mat2::Identity();
+      *g += prior_weight * (p - prior);
     }
     return cost;
   };
@@ -212,11 +203,17 @@ PointFit fit_point(const std::vector<Anchor>& anchors, const Vec2& start, const 
         step = -step;
       }
       const Vec2 candidate = fit.point + step;  // not finite where damped_h was singular
-      const double new_cost = evaluate(candidate, nullptr, nullptr);
+      // The candidate's Hessian and gradient in the same pass as its cost:
+      // most steps are taken, and a second pass over the anchors for them
+      // was a third of the fit's work.
+      Mat2 candidate_h;
+      Vec2 candidate_g;
+      const double new_cost = evaluate(candidate, &candidate_h, &candidate_g);
       if (std::isfinite(new_cost) && new_cost < cost) {
         const double decrease = cost - new_cost;
         fit.point = candidate;
-        evaluate(fit.point, &h, &g, /*with_cost=*/false);
+        h = candidate_h;
+        g = candidate_g;
         cost = new_cost;
         lambda = std::max(lambda / 3.0, 1e-12);
         improved = true;
