@@ -1511,6 +1511,8 @@ class Grower {
 
 int flip_mirrored_transponders(const Problem& problem, const std::vector<char>& obs_allowed,
                                double loss_scale_m, State* state, int threads) {
+  constexpr std::size_t kCoarseStride = 8;
+  constexpr std::size_t kMinCoarseAnchors = 16;
   const RobustLoss loss{Loss::kCauchy, loss_scale_m};
   const Visibility visibility = build_visibility(problem, obs_allowed);
   // Each transponder is re-fitted from the positions alone and writes only its
@@ -1530,8 +1532,29 @@ int flip_mirrored_transponders(const Problem& problem, const std::vector<char>& 
         continue;
       }
       const Line line = principal_line(anchors);
+      const Vec2 mirrored = mirror(line, state->transponder[t]);
+      // A first look on every eighth position: a mirror image whose fit
+      // there slides back to where the transponder is (no minimum of its
+      // own), or ends worse by half, is no better a place on all of them.
+      // The full fits are for the rest (on the port the mirror's fit from
+      // ~2 000 positions, about ten iterations, was most of the test, and
+      // for nearly every transponder it slid back).
+      if (anchors.size() >= kCoarseStride * kMinCoarseAnchors) {
+        std::vector<Anchor> coarse;
+        coarse.reserve(anchors.size() / kCoarseStride + 1);
+        for (std::size_t i = 0; i < anchors.size(); i += kCoarseStride) {
+          coarse.push_back(anchors[i]);
+        }
+        const double held_cost = fit_point(coarse, state->transponder[t], loss, 0).cost;
+        const PointFit coarse_other = fit_point(coarse, mirrored, loss);
+        if (coarse_other.point.allFinite() &&
+            (coarse_other.cost > 1.5 * held_cost + 10.0 * loss_scale_m * loss_scale_m ||
+             (coarse_other.point - state->transponder[t]).norm() <= 3.0 * loss_scale_m)) {
+          continue;
+        }
+      }
       const PointFit current = fit_point(anchors, state->transponder[t], loss);
-      const PointFit other = fit_point(anchors, mirror(line, state->transponder[t]), loss);
+      const PointFit other = fit_point(anchors, mirrored, loss);
       if (other.point.allFinite() &&
           other.cost < current.cost - 1e-3 * loss_scale_m * loss_scale_m &&
           (other.point - current.point).norm() > 10.0 * loss_scale_m) {
