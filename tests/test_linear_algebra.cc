@@ -302,6 +302,50 @@ TEST(SchurSolverTest, AFreedCoordinateIsSolvedAsByAFreshSolver) {
   }
 }
 
+// Every held known coordinate freed alone, by the bordered system on one
+// factorisation of the held one: the same step as a solver made with that
+// coordinate free, and as the dense reference, dense and CHOLMOD.
+TEST(SchurSolverTest, EachHeldCoordinateFreedAloneIsSolvedAsByASolverWithItFree) {
+  const PartialSystem s = make_partial(0.3, /*keep_known=*/true, 11);
+  const Problem& problem = s.test.problem;
+  const ActiveSet held = ActiveSet::from_state(problem, s.state, s.allowed, /*fix_known=*/true);
+  const RangeObjective objective(problem, RobustLoss{Loss::kCauchy, 0.1});
+  BlockSystem system;
+  objective.linearize(s.state, held, &system);
+  std::vector<int> coordinates;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    for (int c = 0; c < 2; ++c) {
+      if (s.state.transponder_active[t] != 0 && held.transponder_free[2 * t + c] == 0) {
+        coordinates.push_back(2 * t + c);
+      }
+    }
+  }
+  ASSERT_GE(coordinates.size(), 3u) << "the frame's known coordinates";
+  for (const LinearSolverType type : {LinearSolverType::kDense, LinearSolverType::kCholmod}) {
+    SCOPED_TRACE(type == LinearSolverType::kDense ? "dense" : "cholmod");
+    SchurSolver bordered(problem, held, type, 600, 1);
+    std::vector<std::vector<Vec2>> dT;
+    std::vector<std::vector<Vec2>> dB;
+    ASSERT_TRUE(bordered.steps_freeing_each(system, 1e-3, coordinates, &dT, &dB));
+    ASSERT_EQ(dT.size(), coordinates.size());
+    ASSERT_EQ(dB.size(), coordinates.size());
+    for (std::size_t q = 0; q < coordinates.size(); ++q) {
+      SCOPED_TRACE("coordinate " + std::to_string(coordinates[q]));
+      ActiveSet freed = held;
+      freed.transponder_free[coordinates[q]] = 1;
+      SchurSolver fresh(problem, freed, type, 600, 1);
+      std::vector<Vec2> fresh_dT;
+      std::vector<Vec2> fresh_dB;
+      ASSERT_TRUE(fresh.solve(system, 1e-3, &fresh_dT, &fresh_dB));
+      const Eigen::VectorXd step = concatenate(dT[q], dB[q]);
+      EXPECT_LT(relative_error(step, concatenate(fresh_dT, fresh_dB)), 1e-9);
+      EXPECT_LT(relative_error(step, reference_step(problem, freed, system, 1e-3)), 1e-9);
+      EXPECT_NE(dT[q][coordinates[q] / 2](coordinates[q] % 2), 0.0);
+      expect_zero_where_not_estimated(problem, freed, dT[q], dB[q]);
+    }
+  }
+}
+
 TEST(SchurSolverTest, DampingChangesTheStep) {
   // Guards the comparison above: if lambda were ignored, the two steps would be equal and the
   // damped reference could not tell.

@@ -236,6 +236,14 @@ const char* SchurSolver::linear_solver_name() const {
 }
 
 bool SchurSolver::reduce(const BlockSystem& system, double lambda) {
+  if (!reduce_unmasked(system, lambda)) {
+    return false;
+  }
+  mask_held_coordinates();
+  return true;
+}
+
+bool SchurSolver::reduce_unmasked(const BlockSystem& system, double lambda) {
   const int p = problem_.num_transponders();
   const int n = problem_.num_cycles();
   position_inverse_.resize(n);
@@ -312,6 +320,10 @@ bool SchurSolver::reduce(const BlockSystem& system, double lambda) {
     blocks_[pair_slot_[static_cast<std::size_t>(t) * p + t]] += damped(system.tt[t], lambda);
     rhs_[t] -= system.gt[t];
   }
+  return true;
+}
+
+void SchurSolver::mask_held_coordinates() {
   // Fixed and inactive coordinates: identity row and column, zero right-hand side.
   for (int s = 0; s < num_pairs_; ++s) {
     const auto [i, j] = pair_of_slot_[s];
@@ -332,13 +344,11 @@ bool SchurSolver::reduce(const BlockSystem& system, double lambda) {
       }
     }
   }
-  return true;
 }
 
 bool SchurSolver::solve(const BlockSystem& system, double lambda, std::vector<Vec2>* dT,
                         std::vector<Vec2>* dB) {
   const int p = problem_.num_transponders();
-  const int n = problem_.num_cycles();
   if (!reduce(system, lambda) || !reduced_->factorize(blocks_)) {
     return false;
   }
@@ -357,7 +367,13 @@ bool SchurSolver::solve(const BlockSystem& system, double lambda, std::vector<Ve
       (*dT)[t](c) = active_.transponder_free[2 * t + c] != 0 ? x(2 * t + c, 0) : 0.0;
     }
   }
-  dB->assign(n, Vec2::Zero());
+  back_substitute(system, *dT, dB);
+  return true;
+}
+
+void SchurSolver::back_substitute(const BlockSystem& system, const std::vector<Vec2>& dT,
+                                  std::vector<Vec2>* dB) {
+  dB->assign(problem_.num_cycles(), Vec2::Zero());
   split_over(pool_.get(), problem_.num_cycles(), [&](int, int begin, int end) {
     for (int k = begin; k < end; ++k) {
       if (active_.position_active[k] == 0) {
@@ -366,11 +382,90 @@ bool SchurSolver::solve(const BlockSystem& system, double lambda, std::vector<Ve
       Vec2 r = -system.gb[k];
       for (int i = cycle_obs_begin_[k]; i < cycle_obs_begin_[k + 1]; ++i) {
         const int o = cycle_obs_[i];
-        r -= system.tb[o].transpose() * (*dT)[problem_.obs[o].transponder];
+        r -= system.tb[o].transpose() * dT[problem_.obs[o].transponder];
       }
       (*dB)[k] = position_inverse_[k] * r;
     }
   });
+}
+
+bool SchurSolver::steps_freeing_each(const BlockSystem& system, double lambda,
+                                     const std::vector<int>& coordinates,
+                                     std::vector<std::vector<Vec2>>* dT,
+                                     std::vector<std::vector<Vec2>>* dB) {
+  const int p = problem_.num_transponders();
+  const int m = static_cast<int>(coordinates.size());
+  if (!reduce_unmasked(system, lambda)) {
+    return false;
+  }
+  // Column c of the unmasked reduced matrix over the coordinates held free
+  // (the bordered system's off-diagonal part), its diagonal entry and
+  // right-hand side, before the masking clears them. Slot (i, j), i <= j,
+  // holds block S_ij; S_ji is its transpose.
+  Eigen::MatrixXd columns = Eigen::MatrixXd::Zero(2 * p, m);
+  std::vector<double> diagonal(static_cast<std::size_t>(m), 0.0);
+  std::vector<double> rhs_c(static_cast<std::size_t>(m), 0.0);
+  for (int s = 0; s < num_pairs_; ++s) {
+    const auto [i, j] = pair_of_slot_[s];
+    for (int q = 0; q < m; ++q) {
+      const int t = coordinates[q] / 2;
+      const int axis = coordinates[q] % 2;
+      if (j == t) {
+        for (int a = 0; a < 2; ++a) {
+          columns(2 * i + a, q) = blocks_[s](a, axis);
+        }
+      } else if (i == t) {
+        for (int a = 0; a < 2; ++a) {
+          columns(2 * j + a, q) = blocks_[s](axis, a);
+        }
+      }
+    }
+  }
+  for (int q = 0; q < m; ++q) {
+    diagonal[q] = columns(coordinates[q], q);
+    rhs_c[q] = rhs_[coordinates[q] / 2](coordinates[q] % 2);
+  }
+  mask_held_coordinates();
+  if (!reduced_->factorize(blocks_)) {
+    return false;
+  }
+  for (int q = 0; q < m; ++q) {
+    for (int r = 0; r < 2 * p; ++r) {
+      if (active_.transponder_free[r] == 0) {
+        columns(r, q) = 0.0;
+      }
+    }
+  }
+  // u = S_FF^-1 r_F, v_c = S_FF^-1 s_c in one solve.
+  rhs_matrix_.resize(2 * p, m + 1);
+  for (int t = 0; t < p; ++t) {
+    rhs_matrix_.block<2, 1>(2 * t, 0) = rhs_[t];
+  }
+  rhs_matrix_.rightCols(m) = columns;
+  reduced_->solve(rhs_matrix_, &solution_);
+  if (!solution_.allFinite()) {
+    return false;
+  }
+  dT->assign(static_cast<std::size_t>(m), std::vector<Vec2>(p, Vec2::Zero()));
+  dB->assign(static_cast<std::size_t>(m), {});
+  for (int q = 0; q < m; ++q) {
+    // [S_FF s_c; s_c^T d_c] [x_F; x_c] = [r_F; r_c]
+    const double complement = diagonal[q] - columns.col(q).dot(solution_.col(q + 1));
+    if (!(complement > 0.0)) {
+      return false;
+    }
+    const double step_c = (rhs_c[q] - columns.col(q).dot(solution_.col(0))) / complement;
+    std::vector<Vec2>& step = (*dT)[q];
+    for (int t = 0; t < p; ++t) {
+      for (int c = 0; c < 2; ++c) {
+        if (active_.transponder_free[2 * t + c] != 0) {
+          step[t](c) = solution_(2 * t + c, 0) - solution_(2 * t + c, q + 1) * step_c;
+        }
+      }
+    }
+    step[coordinates[q] / 2](coordinates[q] % 2) = step_c;
+    back_substitute(system, step, &(*dB)[q]);
+  }
   return true;
 }
 

@@ -113,6 +113,20 @@ class SchurSolver {
   // marginalised, in the units of H. Returns false if H is singular.
   bool transponder_covariance(const BlockSystem& system, std::vector<Mat2>* covariance);
 
+  // The step solve() takes with one held coordinate of this solver's
+  // ActiveSet freed, for each of `coordinates` (2 t + axis) in turn, from one
+  // factorisation of the system as it is: each is the bordered system's
+  // solution, the freed coordinate's row and column taken from the reduced
+  // blocks that holding it masks. (*dT)[i] is the transponder step with
+  // coordinates[i] freed, (*dB)[i] the positions'. The known-coordinate
+  // check's first looks, one per known coordinate, were each a
+  // factorisation of the whole drive's reduced system. Returns false where
+  // solve() would (not positive definite), or where a freed coordinate's
+  // Schur complement is not positive.
+  bool steps_freeing_each(const BlockSystem& system, double lambda,
+                          const std::vector<int>& coordinates, std::vector<std::vector<Vec2>>* dT,
+                          std::vector<std::vector<Vec2>>* dB);
+
   const char* linear_solver_name() const;
 
   // The ActiveSet this solver was made on has changed its transponder_free
@@ -127,7 +141,15 @@ class SchurSolver {
   WorkerPool* workers() const { return pool_.get(); }
 
  private:
+  // The reduced system with every transponder coordinate in it, fixed and
+  // inactive ones included; mask_held_coordinates() then makes those
+  // identity rows and columns. reduce() is both.
+  bool reduce_unmasked(const BlockSystem& system, double lambda);
+  void mask_held_coordinates();
   bool reduce(const BlockSystem& system, double lambda);
+  // Position steps from a transponder step, by the last reduction's blocks.
+  void back_substitute(const BlockSystem& system, const std::vector<Vec2>& dT,
+                       std::vector<Vec2>* dB);
   void choose_reduced_solver();
 
   const Problem& problem_;

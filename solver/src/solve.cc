@@ -780,6 +780,58 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
         solved.transponder_active[t] != 0 && !freed.held(t, axis) ? 1 : 0;
     look_solver->free_coordinates_changed();
   };
+  // The first looks at the exactly known coordinates are one step each from
+  // the same linearisation of the solved survey, each freeing one
+  // coordinate of the same held system: all of them come from one
+  // factorisation (SchurSolver::steps_freeing_each), each taken where it
+  // lowers the cost as the look's LM iteration would take it. A prior's look
+  // also drops its residual, and a step the cost refuses is left to that LM
+  // iteration, which damps it further (on the port the four looks were four
+  // factorisations of the whole drive, 0.45 s).
+  std::vector<double> first_look(2 * static_cast<std::size_t>(problem.num_transponders()),
+                                 std::numeric_limits<double>::quiet_NaN());
+  std::vector<int> exactly_known;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    for (int axis = 0; axis < 2; ++axis) {
+      if (problem.held(t, axis) && solved.transponder_active[t] != 0) {
+        exactly_known.push_back(2 * t + axis);
+      }
+    }
+  }
+  if (!exactly_known.empty()) {
+    look_active = ActiveSet::from_state(freed, solved, allowed, /*fix_known=*/true);
+    look_solver =
+        std::make_unique<internal::SchurSolver>(freed, look_active, look_options.linear_solver,
+                                                look_options.dense_limit, look_options.threads);
+    look_objective = std::make_unique<internal::RangeObjective>(
+        freed, internal::RobustLoss{Loss::kCauchy, look_options.loss_scale_sigmas * sigma},
+        look_solver->workers());
+    internal::BlockSystem system;
+    look_objective->linearize(solved, look_active, &system);
+    const double cost = look_objective->cost(solved, look_active);
+    std::vector<std::vector<Vec2>> dT;
+    std::vector<std::vector<Vec2>> dB;
+    if (std::isfinite(cost) &&
+        look_solver->steps_freeing_each(system, look_lm.initial_lambda, exactly_known, &dT, &dB)) {
+      State candidate = solved;
+      for (std::size_t q = 0; q < exactly_known.size(); ++q) {
+        for (int t = 0; t < problem.num_transponders(); ++t) {
+          candidate.transponder[t] = solved.transponder[t] + dT[q][t];
+        }
+        for (int k = 0; k < problem.num_cycles(); ++k) {
+          candidate.position[k] = solved.position[k] + dB[q][k];
+        }
+        // The exactly known coordinate has no residual of its own: the cost
+        // with it freed is the held set's.
+        const double new_cost = look_objective->cost(candidate, look_active);
+        const int t = exactly_known[q] / 2;
+        const int axis = exactly_known[q] % 2;
+        if (std::isfinite(new_cost) && new_cost < cost && candidate.transponder[t].allFinite()) {
+          first_look[exactly_known[q]] = candidate.transponder[t](axis);
+        }
+      }
+    }
+  }
   for (int t = 0; t < problem.num_transponders(); ++t) {
     for (int axis = 0; axis < 2; ++axis) {
       if (!problem.fixed[t][axis] || solved.transponder_active[t] == 0) {
@@ -788,15 +840,21 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
       // A prior is freed with its residual: the ranges alone place the coordinate.
       freed.fixed[t][axis] = false;
       freed.prior_weight[t][axis] = 0.0;
-      set_look_free(t, axis);
       std::string solver_name;
       State state = solved;
-      const internal::LmResult look = internal::levenberg_marquardt(
-          freed, look_active, *look_objective, *look_solver, look_lm, &state);
-      const bool cleared =
-          look.termination != TerminationType::kFailure && state.transponder[t].allFinite() &&
-          std::abs(state.transponder[t](axis) - problem.known[t](axis)) <= 0.25 * limit;
-      internal::LmResult lm = look;
+      const double looked = first_look[2 * static_cast<std::size_t>(t) + axis];
+      const bool stepped_together = std::isfinite(looked);
+      bool cleared = false;
+      internal::LmResult lm;
+      if (stepped_together) {
+        cleared = std::abs(looked - problem.known[t](axis)) <= 0.25 * limit;
+      } else {
+        set_look_free(t, axis);
+        lm = internal::levenberg_marquardt(freed, look_active, *look_objective, *look_solver,
+                                           look_lm, &state);
+        cleared = lm.termination != TerminationType::kFailure && state.transponder[t].allFinite() &&
+                  std::abs(state.transponder[t](axis) - problem.known[t](axis)) <= 0.25 * limit;
+      }
       if (!cleared) {
         state = solved;
         lm = run_refinement(freed, screen_options, Objective::kRange, Loss::kCauchy, allowed, sigma,
@@ -809,7 +867,9 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
       }
       freed.fixed[t][axis] = true;
       freed.prior_weight[t][axis] = problem.prior_weight[t][axis];
-      set_look_free(t, axis);
+      if (!stepped_together) {
+        set_look_free(t, axis);
+      }
       if (cleared || lm.termination == TerminationType::kFailure ||
           !state.transponder[t].allFinite()) {
         continue;
