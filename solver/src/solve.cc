@@ -765,15 +765,19 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
   std::unique_ptr<internal::SchurSolver> look_solver;
   std::unique_ptr<internal::RangeObjective> look_objective;
   const internal::LmOptions look_lm = refinement_lm_options(look_options);
+  // On `freed` as it is: every coordinate it holds held.
+  auto make_look_solver = [&]() {
+    look_active = ActiveSet::from_state(freed, solved, allowed, /*fix_known=*/true);
+    look_solver =
+        std::make_unique<internal::SchurSolver>(freed, look_active, look_options.linear_solver,
+                                                look_options.dense_limit, look_options.threads);
+    look_objective = std::make_unique<internal::RangeObjective>(
+        freed, internal::RobustLoss{Loss::kCauchy, look_options.loss_scale_sigmas * sigma},
+        look_solver->workers());
+  };
   auto set_look_free = [&](int t, int axis) {
     if (look_solver == nullptr) {
-      look_active = ActiveSet::from_state(freed, solved, allowed, /*fix_known=*/true);
-      look_solver =
-          std::make_unique<internal::SchurSolver>(freed, look_active, look_options.linear_solver,
-                                                  look_options.dense_limit, look_options.threads);
-      look_objective = std::make_unique<internal::RangeObjective>(
-          freed, internal::RobustLoss{Loss::kCauchy, look_options.loss_scale_sigmas * sigma},
-          look_solver->workers());
+      make_look_solver();
       return;
     }
     look_active.transponder_free[2 * t + axis] =
@@ -799,13 +803,7 @@ void check_known_coordinates(const Problem& problem, const Site& site, const Sol
     }
   }
   if (!exactly_known.empty()) {
-    look_active = ActiveSet::from_state(freed, solved, allowed, /*fix_known=*/true);
-    look_solver =
-        std::make_unique<internal::SchurSolver>(freed, look_active, look_options.linear_solver,
-                                                look_options.dense_limit, look_options.threads);
-    look_objective = std::make_unique<internal::RangeObjective>(
-        freed, internal::RobustLoss{Loss::kCauchy, look_options.loss_scale_sigmas * sigma},
-        look_solver->workers());
+    make_look_solver();
     internal::BlockSystem system;
     look_objective->linearize(solved, look_active, &system);
     const double cost = look_objective->cost(solved, look_active);
