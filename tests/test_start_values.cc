@@ -37,10 +37,18 @@ Simulation port_route() {
   return simulate(options);
 }
 
+// The port route built into its problem, every range allowed.
+struct PortRoute {
+  Simulation simulation = port_route();
+  Problem problem = build_problem(simulation.drive, simulation.site);
+  std::vector<char> allowed = std::vector<char>(static_cast<std::size_t>(problem.num_obs()), 1);
+};
+
 TEST(StartValueGrowth, ThePortGrowsByWindowsAndEveryTransponderIsNearTheTruth) {
-  const Simulation simulation = port_route();
-  const Problem problem = build_problem(simulation.drive, simulation.site);
-  const std::vector<char> allowed(problem.num_obs(), 1);
+  const PortRoute route;
+  const Simulation& simulation = route.simulation;
+  const Problem& problem = route.problem;
+  const std::vector<char>& allowed = route.allowed;
   StartOptions start_options;
   start_options.threads = 2;
   State state;
@@ -71,19 +79,16 @@ TEST(StartValueGrowth, ThePortGrowsByWindowsAndEveryTransponderIsNearTheTruth) {
 // the loop does not move: the start on one thread and on three differs only
 // by the order of the refinements' sums, nowhere by a placement.
 TEST(StartValueGrowth, TheStartIsTheSameOnOneThreadAsOnThree) {
-  const Simulation simulation = port_route();
-  const Problem problem = build_problem(simulation.drive, simulation.site);
-  const std::vector<char> allowed(problem.num_obs(), 1);
-  StartOptions one_thread;
-  one_thread.threads = 1;
-  StartOptions three_threads = one_thread;
-  three_threads.threads = 3;
+  const PortRoute route;
+  const Problem& problem = route.problem;
   State one;
   State three;
-  const StartResult start_one = compute_start_values(problem, allowed, one_thread, &one);
-  const StartResult start_three = compute_start_values(problem, allowed, three_threads, &three);
-  ASSERT_TRUE(start_one.ok) << start_one.message;
-  ASSERT_TRUE(start_three.ok) << start_three.message;
+  for (const auto& [threads, state] : {std::pair{1, &one}, std::pair{3, &three}}) {
+    StartOptions options;
+    options.threads = threads;
+    const StartResult start = compute_start_values(problem, route.allowed, options, state);
+    ASSERT_TRUE(start.ok) << threads << " threads: " << start.message;
+  }
   EXPECT_EQ(one.transponder_active, three.transponder_active);
   EXPECT_EQ(one.position_active, three.position_active);
   double worst = 0.0;
@@ -196,9 +201,10 @@ TEST(ThinnedStart, TheHallStartedOnEveryThirdCycleLocatesTheWholeDrive) {
 // thread was writing, or skipped its first or last cycles, would differ or
 // leave cycles unplaced.
 TEST(ThinnedStart, ThePlacedCyclesDoNotDependOnTheThreads) {
-  const Simulation simulation = port_route();
-  const Problem problem = build_problem(simulation.drive, simulation.site);
-  const std::vector<char> allowed(problem.num_obs(), 1);
+  const PortRoute route;
+  const Simulation& simulation = route.simulation;
+  const Problem& problem = route.problem;
+  const std::vector<char>& allowed = route.allowed;
   const double sigma = simulation.site.range_sigma_m;
   State thinned = testing::true_state(problem, simulation);
   int cleared = 0;
@@ -250,9 +256,10 @@ TEST(ThinnedStart, ThePlacedCyclesDoNotDependOnTheThreads) {
 // must still put it where its clean ranges do (a least-squares fit would
 // follow the 1.5 m reflection by decimetres).
 TEST(ThinnedStart, ACycleWithOneReflectedRangeIsPlacedWhereItsCleanRangesAre) {
-  const Simulation simulation = port_route();
-  Problem problem = build_problem(simulation.drive, simulation.site);
-  const std::vector<char> allowed(problem.num_obs(), 1);
+  PortRoute route;
+  const Simulation& simulation = route.simulation;
+  Problem& problem = route.problem;
+  const std::vector<char>& allowed = route.allowed;
   const double sigma = simulation.site.range_sigma_m;
   State thinned = testing::true_state(problem, simulation);
   std::vector<char> reflected(problem.num_cycles(), 0);
