@@ -327,6 +327,15 @@ TEST(SchurSolverTest, EachHeldCoordinateFreedAloneIsSolvedAsByASolverWithItFree)
     std::vector<std::vector<Vec2>> dT;
     std::vector<std::vector<Vec2>> dB;
     ASSERT_TRUE(bordered.steps_freeing_each(system, 1e-3, coordinates, &dT, &dB));
+    // A coordinate the solver does not hold has no row of its own to border with.
+    int free_coordinate = 0;
+    while (held.transponder_free[free_coordinate] == 0) {
+      ++free_coordinate;
+    }
+    std::vector<std::vector<Vec2>> refused_dT;
+    std::vector<std::vector<Vec2>> refused_dB;
+    EXPECT_FALSE(
+        bordered.steps_freeing_each(system, 1e-3, {free_coordinate}, &refused_dT, &refused_dB));
     ASSERT_EQ(dT.size(), coordinates.size());
     ASSERT_EQ(dB.size(), coordinates.size());
     for (std::size_t q = 0; q < coordinates.size(); ++q) {

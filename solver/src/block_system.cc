@@ -395,6 +395,11 @@ bool SchurSolver::steps_freeing_each(const BlockSystem& system, double lambda,
                                      std::vector<std::vector<Vec2>>* dB) {
   const int p = problem_.num_transponders();
   const int m = static_cast<int>(coordinates.size());
+  for (const int c : coordinates) {
+    if (c < 0 || c >= 2 * p || active_.transponder_free[c] != 0) {
+      return false;  // only a held coordinate has a row of its own to border with
+    }
+  }
   if (!reduce_unmasked(system, lambda)) {
     return false;
   }

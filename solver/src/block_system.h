@@ -120,9 +120,11 @@ class SchurSolver {
   // blocks that holding it masks. (*dT)[i] is the transponder step with
   // coordinates[i] freed, (*dB)[i] the positions'. The known-coordinate
   // check's first looks, one per known coordinate, were each a
-  // factorisation of the whole drive's reduced system. Returns false where
-  // solve() would (not positive definite), or where a freed coordinate's
-  // Schur complement is not positive.
+  // factorisation of the whole drive's reduced system. Each coordinate is
+  // one the ActiveSet holds, of a located transponder. Returns false for a
+  // coordinate it does not hold, where solve() would (not positive
+  // definite), or where a freed coordinate's Schur complement is not
+  // positive.
   bool steps_freeing_each(const BlockSystem& system, double lambda,
                           const std::vector<int>& coordinates, std::vector<std::vector<Vec2>>* dT,
                           std::vector<std::vector<Vec2>>* dB);
