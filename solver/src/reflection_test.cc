@@ -124,6 +124,7 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
   pool.run(problem.num_cycles(), [&](int worker, int first, int last) {
     std::vector<Ranged> ranged;
     std::vector<char> use;
+    std::vector<std::uint64_t> explained_sets;  // of the cycle's subsets so far
     int& moved = moved_by[static_cast<std::size_t>(worker)];
     for (int k = first; k < last; ++k) {
       if (state->position_active[k] == 0 || (only != nullptr && (*only)[k] == 0)) {
@@ -167,7 +168,7 @@ int place_cycles_one_sided(const Problem& problem, const ReflectionTestOptions& 
       // ends where that one did, and is not refitted again; most subsets
       // left out a clean range that the first fit explains again (the port:
       // 68 000 suspect cycles, up to 37 subsets each, three fits a subset).
-      std::vector<std::uint64_t> explained_sets;
+      explained_sets.clear();
       const bool remember_sets = n <= 64;
       auto try_without = [&](int left_out_a, int left_out_b) {
         use.assign(ranged.size(), 1);
