@@ -615,9 +615,12 @@ TEST(RangeObjectiveTest, SettlingACycleReachesItsOwnMinimumWithTheTranspondersHe
   for (int k : {0, 17, 39}) {
     Vec2 position = test.truth.position[k] + Vec2(0.8, -0.6);
     const double before = objective.cycle_cost(test.truth, active, k, position);
-    ASSERT_TRUE(objective.settle_position(test.truth, active, k, &position)) << "cycle " << k;
+    const double gain = objective.settle_position(test.truth, active, k, &position);
+    ASSERT_GT(gain, 0.0) << "cycle " << k;
     EXPECT_LT((position - test.truth.position[k]).norm(), 1e-6) << "cycle " << k;
-    EXPECT_LT(objective.cycle_cost(test.truth, active, k, position), 1e-9 * before);
+    const double after = objective.cycle_cost(test.truth, active, k, position);
+    EXPECT_LT(after, 1e-9 * before);
+    EXPECT_DOUBLE_EQ(gain, before - after) << "the gain is the share's fall";
   }
   // With noise, from its minimum a cycle stays where it is.
   const TestProblem noisy =
@@ -626,7 +629,7 @@ TEST(RangeObjectiveTest, SettlingACycleReachesItsOwnMinimumWithTheTranspondersHe
       ActiveSet::from_state(noisy.problem, noisy.truth, {}, /*fix_known=*/true);
   const RangeObjective noisy_objective(noisy.problem, RobustLoss{Loss::kCauchy, 0.1});
   Vec2 position = noisy.truth.position[5] + Vec2(-0.5, 0.4);
-  ASSERT_TRUE(noisy_objective.settle_position(noisy.truth, noisy_active, 5, &position));
+  ASSERT_GT(noisy_objective.settle_position(noisy.truth, noisy_active, 5, &position), 0.0);
   EXPECT_LT((position - noisy.truth.position[5]).norm(), 0.1);
   const Vec2 settled = position;
   noisy_objective.settle_position(noisy.truth, noisy_active, 5, &position);
@@ -634,7 +637,7 @@ TEST(RangeObjectiveTest, SettlingACycleReachesItsOwnMinimumWithTheTranspondersHe
   // The paper's F is not settled by cycles.
   const SeedObjective seed(problem, 1.0);
   Vec2 untouched = test.truth.position[0] + Vec2(0.8, -0.6);
-  EXPECT_FALSE(seed.settle_position(test.truth, active, 0, &untouched));
+  EXPECT_EQ(seed.settle_position(test.truth, active, 0, &untouched), 0.0);
 }
 
 // One cycle 4 m off at an otherwise converged survey: its own descent is

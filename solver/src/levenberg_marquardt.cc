@@ -133,11 +133,10 @@ double settle_outlying_cycles(const Objective& objective, const ActiveSet& activ
     if (active.position_active[k] == 0 || !(dB[k].norm() > threshold)) {
       continue;
     }
-    const int cycle = static_cast<int>(k);
     Vec2 position = state->position[k];
-    if (objective.settle_position(*state, active, cycle, &position)) {
-      gained += objective.cycle_cost(*state, active, cycle, state->position[k]) -
-                objective.cycle_cost(*state, active, cycle, position);
+    const double gain = objective.settle_position(*state, active, static_cast<int>(k), &position);
+    if (gain > 0.0) {
+      gained += gain;
       state->position[k] = position;
     }
   }

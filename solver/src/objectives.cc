@@ -71,17 +71,18 @@ double RangeObjective::cycle_cost(const State& state, const ActiveSet& active, i
   return 0.5 * total.total();
 }
 
-bool RangeObjective::settle_position(const State& state, const ActiveSet& active, int k,
-                                     Vec2* position) const {
+double RangeObjective::settle_position(const State& state, const ActiveSet& active, int k,
+                                       Vec2* position) const {
   // A cycle alone is cheap to iterate to its minimum: a few ranges each. Its
   // IRLS model majorises the robust loss, so from a settled transponder set
   // the steps rarely fail; a failed one is retried more damped.
   constexpr int kIterations = 20;
   constexpr double kRelativeDecrease = 1e-12;
   Vec2 point = *position;
-  double current = cycle_cost(state, active, k, point);
+  const double start = cycle_cost(state, active, k, point);
+  double current = start;
   if (!std::isfinite(current)) {
-    return false;
+    return 0.0;
   }
   bool moved = false;
   double lambda = 1e-4;
@@ -107,7 +108,7 @@ bool RangeObjective::settle_position(const State& state, const ActiveSet& active
     damped(1, 1) += lambda * std::max(std::abs(normal(1, 1)), 1e-6);
     Vec2 step;
     if (!solve_spd(damped, -gradient, &step, 1e-12)) {
-      return moved;
+      return 0.0;  // as before: the position is left where it was
     }
     const Vec2 candidate = point + step;
     const double cost = cycle_cost(state, active, k, candidate);
@@ -124,10 +125,11 @@ bool RangeObjective::settle_position(const State& state, const ActiveSet& active
       break;
     }
   }
-  if (moved) {
-    *position = point;
+  if (!moved) {
+    return 0.0;
   }
-  return moved;
+  *position = point;
+  return start - current;
 }
 
 // Priors are Gaussian, not robust: a prior the ranges contradict must pull

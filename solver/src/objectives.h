@@ -172,11 +172,11 @@ class Objective {
   }
   // Moves *position, cycle k's, to lower the cycle's own share with the
   // transponders of `state` held, by damped Gauss-Newton steps on that share
-  // alone, each kept only where it lowers it (cycle_costs true only). True
-  // where it moved.
-  virtual bool settle_position(const State& /*state*/, const ActiveSet& /*active*/, int /*k*/,
-                               Vec2* /*position*/) const {
-    return false;
+  // alone, each kept only where it lowers it (cycle_costs true only).
+  // Returns how much the share fell, 0 where it did not move.
+  virtual double settle_position(const State& /*state*/, const ActiveSet& /*active*/, int /*k*/,
+                                 Vec2* /*position*/) const {
+    return 0.0;
   }
 };
 
@@ -216,8 +216,8 @@ class RangeObjective final : public Objective {
                    std::vector<double>* per_cycle) const override;
   double cycle_cost(const State& state, const ActiveSet& active, int k,
                     const Vec2& position) const override;
-  bool settle_position(const State& state, const ActiveSet& active, int k,
-                       Vec2* position) const override;
+  double settle_position(const State& state, const ActiveSet& active, int k,
+                         Vec2* position) const override;
 
  private:
   const Problem& problem_;
