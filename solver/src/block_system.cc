@@ -173,6 +173,20 @@ SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, Linear
   // of each pair of them (a pair's slot is made where it first appears).
   cycle_obs_begin_.assign(problem.num_cycles() + 1, 0);
   cycle_pair_begin_.assign(problem.num_cycles() + 1, 0);
+  // Reserved for every range of the active cycles: grown by push_back, the
+  // two lists (1.2 M and 4 M entries on the port) were copied as they grew,
+  // 5 ms of the 35 ms a whole-drive solver took to set up.
+  std::size_t most_obs = 0;
+  std::size_t most_pairs = 0;
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (active.position_active[k] != 0) {
+      const std::size_t count = problem.cycle_begin[k + 1] - problem.cycle_begin[k];
+      most_obs += count;
+      most_pairs += count * (count + 1) / 2;
+    }
+  }
+  cycle_obs_.reserve(most_obs);
+  cycle_pair_code_.reserve(most_pairs);
   for (int k = 0; k < problem.num_cycles(); ++k) {
     cycle_obs_begin_[k] = static_cast<int>(cycle_obs_.size());
     cycle_pair_begin_[k] = static_cast<int>(cycle_pair_code_.size());
