@@ -123,49 +123,59 @@ internal::LmResult run_refinement(
   return internal::levenberg_marquardt(problem, active, range_objective, solver, lm, state);
 }
 
-// The larger of the stated sigma and a robust estimate from the allowed ranges' residuals.
-double residual_sigma(const Problem& problem, const State& state, double sigma,
-                      const std::vector<char>& allowed) {
-  std::vector<double> residuals;
+// The allowed ranges' residuals of the active cycles and transponders, in
+// drive order, with their observations.
+struct Residuals {
+  std::vector<int> obs;
+  std::vector<double> magnitude;  // |predicted - measured|
+};
+Residuals allowed_residuals(const Problem& problem, const State& state,
+                            const std::vector<char>& allowed) {
+  Residuals residuals;
   for (int k = 0; k < problem.num_cycles(); ++k) {
     if (state.position_active[k] == 0) {
       continue;
     }
     for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
       if (allowed[o] != 0 && state.transponder_active[problem.obs[o].transponder] != 0) {
-        residuals.push_back(std::abs(internal::predicted_range(problem, state, problem.obs[o], k) -
-                                     problem.obs[o].range_m));
+        residuals.obs.push_back(o);
+        residuals.magnitude.push_back(std::abs(
+            internal::predicted_range(problem, state, problem.obs[o], k) - problem.obs[o].range_m));
       }
     }
   }
-  if (residuals.empty()) {
+  return residuals;
+}
+
+// The larger of the stated sigma and a robust estimate from the magnitudes.
+double robust_sigma(double sigma, std::vector<double> magnitudes) {
+  if (magnitudes.empty()) {
     return sigma;
   }
-  std::nth_element(residuals.begin(), residuals.begin() + residuals.size() / 2, residuals.end());
-  return std::max(sigma, 1.4826 * residuals[residuals.size() / 2]);
+  std::nth_element(magnitudes.begin(), magnitudes.begin() + magnitudes.size() / 2,
+                   magnitudes.end());
+  return std::max(sigma, 1.4826 * magnitudes[magnitudes.size() / 2]);
+}
+
+// The larger of the stated sigma and a robust estimate from the allowed ranges' residuals.
+double residual_sigma(const Problem& problem, const State& state, double sigma,
+                      const std::vector<char>& allowed) {
+  return robust_sigma(sigma, allowed_residuals(problem, state, allowed).magnitude);
 }
 
 // Residual test: ranges far from the fitted geometry (multipath, gross errors)
 // are rejected. The scale is the larger of the stated sigma and a robust
 // estimate, so a site with a pessimistic sigma is not over-pruned either.
+// The residuals are computed once for both (twice was 40 ms a test on the port).
 int reject_outliers(const Problem& problem, const State& state, double sigma, double reject_sigmas,
                     std::vector<char>* allowed) {
-  const double limit = reject_sigmas * residual_sigma(problem, state, sigma, *allowed);
+  const Residuals residuals = allowed_residuals(problem, state, *allowed);
+  const double limit = reject_sigmas * robust_sigma(sigma, residuals.magnitude);
   int rejected = 0;
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    if (state.position_active[k] == 0) {
-      continue;
-    }
-    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      if ((*allowed)[o] == 0 || state.transponder_active[problem.obs[o].transponder] == 0) {
-        continue;
-      }
-      const double e =
-          internal::predicted_range(problem, state, problem.obs[o], k) - problem.obs[o].range_m;
-      if (std::abs(e) > limit) {
-        (*allowed)[o] = 0;
-        ++rejected;
-      }
+  for (std::size_t r = 0; r < residuals.obs.size(); ++r) {
+    if (residuals.magnitude[r] > limit) {
+      (*allowed)[static_cast<std::size_t>(residuals.obs[r])] = 0;
+      ++rejected;
     }
   }
   return rejected;
@@ -179,6 +189,8 @@ int reject_outliers(const Problem& problem, const State& state, double sigma, do
 void deactivate_underdetermined(const Problem& problem, const std::vector<char>& allowed,
                                 State* state) {
   for (int pass = 0; pass < 3; ++pass) {
+    // A pass that takes nothing out leaves the next one the same question.
+    bool changed = false;
     std::vector<int> per_transponder(problem.num_transponders(), 0);
     for (int k = 0; k < problem.num_cycles(); ++k) {
       if (state->position_active[k] == 0) {
@@ -192,6 +204,7 @@ void deactivate_underdetermined(const Problem& problem, const std::vector<char>&
       }
       if (count < 3 || !internal::lines_of_sight_cross(problem, allowed, *state, k)) {
         state->position_active[k] = 0;
+        changed = true;
         continue;
       }
       for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
@@ -203,7 +216,11 @@ void deactivate_underdetermined(const Problem& problem, const std::vector<char>&
     for (int t = 0; t < problem.num_transponders(); ++t) {
       if (state->transponder_active[t] != 0 && !problem.fully_known(t) && per_transponder[t] < 3) {
         state->transponder_active[t] = 0;
+        changed = true;
       }
+    }
+    if (!changed) {
+      break;
     }
   }
 }
