@@ -1569,21 +1569,29 @@ int flip_mirrored_transponders(const Problem& problem, const std::vector<char>& 
 int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& allowed, double share,
                              double loss_scale_m, State* state) {
   const RobustLoss loss{Loss::kCauchy, loss_scale_m};
-  const Visibility all = build_visibility(problem, {});
+  // Only the transponders' lists: the cycles' 200 000 small lists of a full
+  // visibility were most of this function's time on the port.
+  std::vector<std::vector<int>> by_transponder(problem.num_transponders());
+  for (int o = 0; o < problem.num_obs(); ++o) {
+    by_transponder[problem.obs[o].transponder].push_back(o);
+  }
   int moved = 0;
   for (int t = 0; t < problem.num_transponders(); ++t) {
     if (state->transponder_active[t] == 0 || problem.fixed[t][0] || problem.fixed[t][1]) {
       continue;
     }
-    const std::vector<Anchor> anchors =
-        anchors_from_positions(problem, *state, all.by_transponder[t]);
+    // Counted before the anchors are made: most transponders lose few ranges.
+    int seen = 0;
     int rejected = 0;
-    for (int o : all.by_transponder[t]) {
-      rejected += state->position_active[problem.obs_cycle[o]] != 0 && allowed[o] == 0;
+    for (int o : by_transponder[t]) {
+      const bool placed = state->position_active[problem.obs_cycle[o]] != 0;
+      seen += placed;
+      rejected += placed && allowed[o] == 0;
     }
-    if (anchors.size() < 6 || rejected <= share * static_cast<double>(anchors.size())) {
+    if (seen < 6 || rejected <= share * static_cast<double>(seen)) {
       continue;
     }
+    const std::vector<Anchor> anchors = anchors_from_positions(problem, *state, by_transponder[t]);
     const LocatedPoint located = locate_point(anchors, loss);
     const PointFit current = fit_point(anchors, state->transponder[t], loss);
     const double limit = 3.0 * loss_scale_m;
@@ -1607,14 +1615,18 @@ int relocate_mostly_rejected_positions(const Problem& problem, std::vector<char>
     if (state->position_active[k] == 0) {
       continue;
     }
-    const std::vector<Anchor> anchors = anchors_from_transponders(problem, *state, k);
+    // Counted before the anchors are made: most cycles lose none of their ranges.
+    int seen = 0;
     int rejected = 0;
     for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      rejected += state->transponder_active[problem.obs[o].transponder] != 0 && (*allowed)[o] == 0;
+      const bool located_transponder = state->transponder_active[problem.obs[o].transponder] != 0;
+      seen += located_transponder;
+      rejected += located_transponder && (*allowed)[o] == 0;
     }
-    if (anchors.size() < 3 || rejected <= share * static_cast<double>(anchors.size())) {
+    if (seen < 3 || rejected <= share * static_cast<double>(seen)) {
       continue;
     }
+    const std::vector<Anchor> anchors = anchors_from_transponders(problem, *state, k);
     const LocatedPoint located = locate_point(anchors, loss);
     if (located.ok && consensus_score(anchors, located.best.point, limit) >
                           consensus_score(anchors, state->position[k], limit)) {
