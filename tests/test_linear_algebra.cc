@@ -763,12 +763,14 @@ struct BlockMatrix {
   }
 };
 
-BlockMatrix make_block_matrix(int p, std::uint64_t seed) {
+// Each transponder coupled to the next band - 1; diagonally dominant, so positive definite.
+BlockMatrix make_block_matrix(int p, std::uint64_t seed, int band = 3) {
   Rng rng(seed);
   BlockMatrix m;
   m.dimension = 2 * p;
+  const double diagonal = 10.0 + 4.0 * band;
   for (int i = 0; i < p; ++i) {
-    for (int j = i + 1; j < std::min(p, i + 3); ++j) {
+    for (int j = i + 1; j < std::min(p, i + band); ++j) {
       Mat2 block;
       block << rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0),
           rng.uniform(-1.0, 1.0);
@@ -780,7 +782,7 @@ BlockMatrix make_block_matrix(int p, std::uint64_t seed) {
   for (int i = 0; i < p; ++i) {
     const double off = rng.uniform(-0.5, 0.5);
     Mat2 block;
-    block << 10.0 + rng.uniform(), off, off, 10.0 + rng.uniform();
+    block << diagonal + rng.uniform(), off, off, diagonal + rng.uniform();
     m.pair_of_slot.push_back({i, i});
     m.blocks.push_back(block);
   }
@@ -825,6 +827,35 @@ TEST(ReducedSolverTest, BothSolversMatchDenseReferenceAndRefactorize) {
       block *= 2.0;
       block(0, 1) += 0.25;  // breaks proportionality; the off-diagonal blocks need no symmetry
       block(1, 0) += 0.25;
+    }
+  }
+}
+
+// The covariance reads the 2 x 2 diagonal blocks of the inverse. CHOLMOD's
+// come from forward solves alone (L^-1 P e_a . L^-1 P e_b), on a small band
+// a simplicial factor and on a wide one a supernodal one; both, and the dense
+// solver's unit-vector solves, must be the dense inverse's blocks.
+TEST(ReducedSolverTest, InverseDiagonalBlocksAreTheDenseInversesOnANarrowAndAWideBand) {
+  for (const auto& [p, band] : {std::pair<int, int>{9, 3}, std::pair<int, int>{300, 40}}) {
+    SCOPED_TRACE("band " + std::to_string(band));
+    const BlockMatrix m = make_block_matrix(p, 31, band);
+    const Eigen::MatrixXd inverse = m.dense().inverse();
+    auto dense =
+        make_dense_reduced_solver(m.dimension, m.pair_of_slot, std::vector<char>(m.dimension, 1));
+    auto cholmod = make_cholmod_reduced_solver(m.dimension, m.pair_of_slot);
+    for (ReducedSystemSolver* solver : {dense.get(), cholmod.get()}) {
+      SCOPED_TRACE(solver->name());
+      ASSERT_TRUE(solver->factorize(m.blocks));
+      std::vector<Mat2> blocks;
+      solver->inverse_diagonal_blocks(m.dimension, &blocks);
+      ASSERT_EQ(blocks.size(), static_cast<std::size_t>(p));
+      for (int t = 0; t < p; ++t) {
+        const Mat2 expected = inverse.block<2, 2>(2 * t, 2 * t);
+        ASSERT_LE((blocks[t] - expected).norm(), 1e-12 * expected.norm())
+            << "transponder " << t << "\n"
+            << blocks[t] << "\nexpected\n"
+            << expected;
+      }
     }
   }
 }

@@ -488,33 +488,41 @@ bool SchurSolver::steps_freeing_each(const BlockSystem& system, double lambda,
   return true;
 }
 
-bool SchurSolver::transponder_covariance(const BlockSystem& system, std::vector<Mat2>* covariance) {
-  const int p = problem_.num_transponders();
-  if (!reduce(system, 0.0) || !reduced_->factorize(blocks_)) {
-    return false;
-  }
-  covariance->assign(p, Mat2::Zero());
-  // Solve for unit vectors in batches: the diagonal blocks of S^-1 are what we need.
+void ReducedSystemSolver::inverse_diagonal_blocks(int dimension, std::vector<Mat2>* blocks) {
+  const int p = dimension / 2;
+  blocks->assign(p, Mat2::Zero());
   constexpr int kBatchTransponders = 128;
   for (int first = 0; first < p; first += kBatchTransponders) {
     const int last = std::min(p, first + kBatchTransponders);
-    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(2 * p, 2 * (last - first));
+    Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(dimension, 2 * (last - first));
     for (int t = first; t < last; ++t) {
       rhs(2 * t, 2 * (t - first)) = 1.0;
       rhs(2 * t + 1, 2 * (t - first) + 1) = 1.0;
     }
     Eigen::MatrixXd x;
-    reduced_->solve(rhs, &x);
+    solve(rhs, &x);
     for (int t = first; t < last; ++t) {
-      Mat2 block = x.block<2, 2>(2 * t, 2 * (t - first));
-      for (int c = 0; c < 2; ++c) {
-        if (active_.transponder_free[2 * t + c] == 0) {
-          block.row(c).setZero();
-          block.col(c).setZero();
-        }
-      }
-      (*covariance)[t] = 0.5 * (block + block.transpose());
+      (*blocks)[t] = x.block<2, 2>(2 * t, 2 * (t - first));
     }
+  }
+}
+
+bool SchurSolver::transponder_covariance(const BlockSystem& system, std::vector<Mat2>* covariance) {
+  const int p = problem_.num_transponders();
+  if (!reduce(system, 0.0) || !reduced_->factorize(blocks_)) {
+    return false;
+  }
+  // The diagonal blocks of S^-1 are what we need.
+  reduced_->inverse_diagonal_blocks(2 * p, covariance);
+  for (int t = 0; t < p; ++t) {
+    Mat2 block = (*covariance)[t];
+    for (int c = 0; c < 2; ++c) {
+      if (active_.transponder_free[2 * t + c] == 0) {
+        block.row(c).setZero();
+        block.col(c).setZero();
+      }
+    }
+    (*covariance)[t] = 0.5 * (block + block.transpose());
   }
   for (const Mat2& c : *covariance) {
     if (!c.allFinite()) {

@@ -193,6 +193,10 @@ class ReducedSystemSolver {
   virtual bool factorize(const std::vector<Mat2>& blocks) = 0;
   // Columns of `rhs` are solved independently.
   virtual void solve(const Eigen::MatrixXd& rhs, Eigen::MatrixXd* x) = 0;
+  // The 2 x 2 diagonal blocks of the inverse of the matrix last factorised,
+  // one per transponder (dimension / 2). By default from solves for unit
+  // vectors in batches.
+  virtual void inverse_diagonal_blocks(int dimension, std::vector<Mat2>* blocks);
   virtual const char* name() const = 0;
 };
 

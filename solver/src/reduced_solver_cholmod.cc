@@ -90,24 +90,52 @@ class CholmodReducedSolver final : public ReducedSystemSolver {
   }
 
   void solve(const Eigen::MatrixXd& rhs, Eigen::MatrixXd* x) override {
-    cholmod_dense b;
-    b.nrow = rhs.rows();
-    b.ncol = rhs.cols();
-    b.nzmax = rhs.size();
-    b.d = rhs.rows();
-    b.x = const_cast<double*>(rhs.data());
-    b.z = nullptr;
-    b.xtype = CHOLMOD_REAL;
-    b.dtype = CHOLMOD_DOUBLE;
-    // cholmod_solve2 keeps its solution and workspaces between calls: an LM
-    // iteration allocates nothing here once they have the right shape.
-    if (cholmod_solve2(CHOLMOD_A, factor_, &b, nullptr, &solution_, nullptr, &work_y_, &work_e_,
-                       &common_) == 0 ||
-        solution_ == nullptr) {
+    if (!solve_system(CHOLMOD_A, rhs)) {
       x->setConstant(rhs.rows(), rhs.cols(), std::numeric_limits<double>::quiet_NaN());
       return;
     }
-    *x = Eigen::Map<Eigen::MatrixXd>(static_cast<double*>(solution_->x), rhs.rows(), rhs.cols());
+    *x = solution(rhs);
+  }
+
+  // With S = P^T L L^T P, e_a^T S^-1 e_b is the dot product of L^-1 P e_a
+  // and L^-1 P e_b: the forward solves alone, half the work of solving S for
+  // every unit vector (that was the port's covariance, 0.16 s on one core).
+  void inverse_diagonal_blocks(int dimension, std::vector<Mat2>* blocks) override {
+    if (factor_->is_ll == 0 || static_cast<int>(factor_->n) != dimension) {
+      ReducedSystemSolver::inverse_diagonal_blocks(dimension, blocks);
+      return;
+    }
+    const int p = dimension / 2;
+    const auto* permutation = static_cast<const int*>(factor_->Perm);
+    std::vector<int> permuted_row(static_cast<std::size_t>(dimension));
+    for (int i = 0; i < dimension; ++i) {
+      permuted_row[static_cast<std::size_t>(permutation[i])] = i;
+    }
+    blocks->assign(p, Mat2::Zero());
+    constexpr int kBatchTransponders = 128;
+    Eigen::MatrixXd rhs;
+    for (int first = 0; first < p; first += kBatchTransponders) {
+      const int last = std::min(p, first + kBatchTransponders);
+      rhs.setZero(dimension, 2 * (last - first));
+      for (int t = first; t < last; ++t) {
+        for (int c = 0; c < 2; ++c) {
+          rhs(permuted_row[static_cast<std::size_t>(2 * t + c)], 2 * (t - first) + c) = 1.0;
+        }
+      }
+      if (!solve_system(CHOLMOD_L, rhs)) {
+        blocks->assign(p, Mat2::Constant(std::numeric_limits<double>::quiet_NaN()));
+        return;
+      }
+      const auto x = solution(rhs);
+      for (int t = first; t < last; ++t) {
+        const auto a = x.col(2 * (t - first));
+        const auto b = x.col(2 * (t - first) + 1);
+        Mat2& block = (*blocks)[t];
+        block(0, 0) = a.dot(a);
+        block(1, 1) = b.dot(b);
+        block(0, 1) = block(1, 0) = a.dot(b);
+      }
+    }
   }
 
   const char* name() const override { return "cholmod"; }
@@ -120,6 +148,28 @@ class CholmodReducedSolver final : public ReducedSystemSolver {
   cholmod_dense* work_y_ = nullptr;
   cholmod_dense* work_e_ = nullptr;
   std::vector<int> entry_source_;  // per stored entry: 4 * slot + 2 * row + col in the block
+
+  // One of CHOLMOD's systems (CHOLMOD_A: S x = b; CHOLMOD_L: L x = b) for
+  // `rhs` into solution_; false where CHOLMOD failed.
+  bool solve_system(int system, const Eigen::MatrixXd& rhs) {
+    cholmod_dense b;
+    b.nrow = rhs.rows();
+    b.ncol = rhs.cols();
+    b.nzmax = rhs.size();
+    b.d = rhs.rows();
+    b.x = const_cast<double*>(rhs.data());
+    b.z = nullptr;
+    b.xtype = CHOLMOD_REAL;
+    b.dtype = CHOLMOD_DOUBLE;
+    // cholmod_solve2 keeps its solution and workspaces between calls: an LM
+    // iteration allocates nothing here once they have the right shape.
+    return cholmod_solve2(system, factor_, &b, nullptr, &solution_, nullptr, &work_y_, &work_e_,
+                          &common_) != 0 &&
+           solution_ != nullptr;
+  }
+  Eigen::Map<const Eigen::MatrixXd> solution(const Eigen::MatrixXd& rhs) const {
+    return {static_cast<const double*>(solution_->x), rhs.rows(), rhs.cols()};
+  }
 };
 
 }  // namespace
