@@ -745,6 +745,73 @@ TEST(WorkerPoolTest, EveryIndexOnceOverManyRunsAndSizes) {
   }
 }
 
+// A SchurSolver over a window of the drive splits its cycles where its used
+// ranges are shared equally: run() over that count must hand each worker
+// exactly its chunk, any other count evenly, and bad boundaries are refused.
+TEST(WorkerPoolTest, SetChunksSplitsTheirCountThereAndAnyOtherEvenly) {
+  internal::WorkerPool pool(3);
+  pool.set_chunks({0, 10, 11, 100});
+  std::vector<std::array<int, 2>> chunk(3, {-1, -1});
+  pool.run(100, [&](int worker, int begin, int end) {
+    chunk[static_cast<std::size_t>(worker)] = {begin, end};
+  });
+  EXPECT_EQ(chunk, (std::vector<std::array<int, 2>>{{0, 10}, {10, 11}, {11, 100}}));
+  pool.run(99, [&](int worker, int begin, int end) {
+    chunk[static_cast<std::size_t>(worker)] = {begin, end};
+  });
+  EXPECT_EQ(chunk, (std::vector<std::array<int, 2>>{{0, 33}, {33, 66}, {66, 99}}));
+  EXPECT_THROW(pool.set_chunks({0, 10, 100}), std::logic_error) << "one boundary short";
+  EXPECT_THROW(pool.set_chunks({0, 50, 10, 100}), std::logic_error) << "not ascending";
+  EXPECT_THROW(pool.set_chunks({1, 10, 11, 100}), std::logic_error) << "not from 0";
+}
+
+// The chunks a SchurSolver sets carry equal shares of the used ranges, so a
+// window whose ranges lie in one part of the drive is split where they are,
+// and the step is the one-thread step.
+TEST(SchurSolverTest, AWindowOfTheDriveIsSplitByItsRangesAndSolvedAsOnOneThread) {
+  const SeedSite site = make_seed_site(3);
+  const Problem& problem = site.problem;
+  ActiveSet window = ActiveSet::from_state(problem, site.state, {}, /*fix_known=*/true);
+  // Only the last fifth of the drive: split by cycle numbers, one thread would get none of it.
+  for (int k = 0; k < problem.num_cycles() * 4 / 5; ++k) {
+    window.position_active[k] = 0;
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      window.obs_used[o] = 0;
+    }
+  }
+  const RangeObjective objective(problem, RobustLoss{Loss::kCauchy, 0.09});
+  BlockSystem system;
+  objective.linearize(site.state, window, &system);
+  SchurSolver one(problem, window, LinearSolverType::kDense, 600, 1);
+  SchurSolver two(problem, window, LinearSolverType::kDense, 600, 2, /*min_cycles_for_threads=*/1);
+  ASSERT_EQ(one.workers(), nullptr);
+  ASSERT_NE(two.workers(), nullptr);
+  std::vector<int> used_by(2, 0);
+  int largest_cycle = 0;
+  two.workers()->run(problem.num_cycles(), [&](int worker, int begin, int end) {
+    for (int k = begin; k < end; ++k) {
+      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+        used_by[static_cast<std::size_t>(worker)] += window.obs_used[o];
+      }
+    }
+  });
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    largest_cycle = std::max(largest_cycle, problem.cycle_begin[k + 1] - problem.cycle_begin[k]);
+  }
+  ASSERT_GT(used_by[0] + used_by[1], 100);
+  EXPECT_LE(std::abs(used_by[0] - used_by[1]), 2 * largest_cycle)
+      << used_by[0] << " and " << used_by[1] << " used ranges";
+  std::vector<Vec2> one_dT;
+  std::vector<Vec2> one_dB;
+  std::vector<Vec2> two_dT;
+  std::vector<Vec2> two_dB;
+  ASSERT_TRUE(one.solve(system, 1e-4, &one_dT, &one_dB));
+  ASSERT_TRUE(two.solve(system, 1e-4, &two_dT, &two_dB));
+  const Eigen::VectorXd a = concatenate(one_dT, one_dB);
+  ASSERT_GT(a.norm(), 1e-3);
+  EXPECT_LT(relative_error(concatenate(two_dT, two_dB), a), 1e-12);
+}
+
 // Reduced matrices built directly: slots for the diagonal and a band of neighbours, values
 // diagonally dominant so that the matrix is positive definite.
 struct BlockMatrix {

@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 #include <thread>
 
 namespace lprcal::internal {
@@ -58,14 +59,6 @@ Mat2 damped(const Mat2& m, double lambda) {
   return out;
 }
 
-// Below this many active cycles a second thread does not pay for its
-// hand-over (at the paper's 5 000 cycles a reduction is a few hundred
-// microseconds). Counted over the active cycles, not the drive's: the start
-// values' growth refines windows of a few cycles of the port's 200 000, and
-// handing those over cost more than the work (with the objective's loops on
-// the pool too, 4 s more process CPU on the full port).
-constexpr int kMinCyclesForThreads = 20000;
-
 }  // namespace
 
 int thread_count(int requested) {
@@ -109,7 +102,7 @@ void WorkerPool::run(int count, const std::function<void(int, int, int)>& body) 
     ++generation_;
   }
   start_.notify_all();
-  body(0, 0, static_cast<int>(static_cast<long long>(count) / chunks));
+  body(0, 0, chunk_begin(count, 1));
   std::unique_lock<std::mutex> lock(mutex_);
   done_.wait(lock, [this] { return pending_ == 0; });
   body_ = nullptr;
@@ -130,10 +123,7 @@ void WorkerPool::loop(int worker) {
       body = body_;
       count = count_;
     }
-    const int chunks = size();
-    const int begin = static_cast<int>(static_cast<long long>(count) * worker / chunks);
-    const int end = static_cast<int>(static_cast<long long>(count) * (worker + 1) / chunks);
-    (*body)(worker, begin, end);
+    (*body)(worker, chunk_begin(count, worker), chunk_begin(count, worker + 1));
     {
       std::lock_guard<std::mutex> lock(mutex_);
       --pending_;
@@ -142,14 +132,29 @@ void WorkerPool::loop(int worker) {
   }
 }
 
+void WorkerPool::set_chunks(std::vector<int> boundaries) {
+  if (static_cast<int>(boundaries.size()) != size() + 1 || boundaries.front() != 0 ||
+      !std::is_sorted(boundaries.begin(), boundaries.end())) {
+    throw std::logic_error("WorkerPool::set_chunks: needs size() + 1 ascending boundaries from 0");
+  }
+  chunks_ = std::move(boundaries);
+}
+
+int WorkerPool::chunk_begin(int count, int chunk) const {
+  if (!chunks_.empty() && count == chunks_.back()) {
+    return chunks_[static_cast<std::size_t>(chunk)];
+  }
+  return static_cast<int>(static_cast<long long>(count) * chunk / size());
+}
+
 SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, LinearSolverType type,
-                         int dense_limit, int threads)
+                         int dense_limit, int threads, int min_cycles_for_threads)
     : problem_(problem), active_(active), type_(type), dense_limit_(dense_limit) {
   threads_ = thread_count(threads);
   const auto active_cycles =
       std::count_if(active.position_active.begin(), active.position_active.end(),
                     [](char position) { return position != 0; });
-  if (threads_ > 1 && active_cycles >= kMinCyclesForThreads) {
+  if (threads_ > 1 && active_cycles >= min_cycles_for_threads) {
     pool_ = std::make_unique<WorkerPool>(threads_);
   } else {
     threads_ = 1;
@@ -212,6 +217,19 @@ SchurSolver::SchurSolver(const Problem& problem, const ActiveSet& active, Linear
   }
   num_pairs_ = static_cast<int>(pair_of_slot_.size());
   cycle_obs_begin_[problem.num_cycles()] = static_cast<int>(cycle_obs_.size());
+  if (pool_ != nullptr) {
+    // Equal shares of the used ranges, which is where the per-cycle loops work.
+    std::vector<int> boundaries(static_cast<std::size_t>(threads_) + 1, 0);
+    const long long used = cycle_obs_.size();
+    for (int w = 1; w < threads_; ++w) {
+      const auto share = static_cast<int>(used * w / threads_);
+      boundaries[static_cast<std::size_t>(w)] = static_cast<int>(
+          std::lower_bound(cycle_obs_begin_.begin(), cycle_obs_begin_.end(), share) -
+          cycle_obs_begin_.begin());
+    }
+    boundaries.back() = problem.num_cycles();
+    pool_->set_chunks(std::move(boundaries));
+  }
   cycle_pair_begin_[problem.num_cycles()] = static_cast<int>(cycle_pair_code_.size());
   partial_blocks_.resize(threads_);
   partial_rhs_.resize(threads_);

@@ -68,9 +68,15 @@ class WorkerPool {
   // Runs body(worker, begin, end) over [0, count) in size() chunks; the calling
   // thread takes chunk 0. Returns when all chunks are done.
   void run(int count, const std::function<void(int, int, int)>& body);
+  // Where run() over boundaries.back() items splits them: size() + 1
+  // boundaries from 0. A window of the drive has its work in a few of the
+  // cycles, and even shares of the cycle numbers left it on one thread. Any
+  // other count is split evenly.
+  void set_chunks(std::vector<int> boundaries);
 
  private:
   void loop(int worker);
+  int chunk_begin(int count, int chunk) const;
 
   std::vector<std::thread> workers_;
   std::mutex mutex_;
@@ -78,6 +84,7 @@ class WorkerPool {
   std::condition_variable done_;
   const std::function<void(int, int, int)>* body_ = nullptr;
   int count_ = 0;
+  std::vector<int> chunks_;  // set_chunks(), or empty
   long long generation_ = 0;
   int pending_ = 0;
   bool stop_ = false;
@@ -94,10 +101,18 @@ void split_over(WorkerPool* pool, int count, const Body& body) {
   pool->run(count, body);
 }
 
+// Below this many active cycles a second thread does not pay for its
+// hand-over. Counted over the active cycles, not the drive's: the start
+// values' growth refines windows of a few cycles of the port's 200 000. At
+// 20 000 the loop (5 500 cycles) and every refinement of the port's thinned
+// start ran on one core; at 2 000, with the cycles split by their used ranges
+// (WorkerPool::set_chunks), the loop's solve took 0.90x the time.
+constexpr int kMinCyclesForThreads = 2000;
+
 class SchurSolver {
  public:
   SchurSolver(const Problem& problem, const ActiveSet& active, LinearSolverType type,
-              int dense_limit, int threads);
+              int dense_limit, int threads, int min_cycles_for_threads = kMinCyclesForThreads);
   ~SchurSolver();
   SchurSolver(const SchurSolver&) = delete;
   SchurSolver& operator=(const SchurSolver&) = delete;
