@@ -420,6 +420,75 @@ TEST(DegenerateGeometry, StatusFromTheCovarianceAndTheMirrorImage) {
   EXPECT_EQ(line.summary.transponders_ambiguous, 1);
 }
 
+// The rows' own looks run on the cores before the joint refinements, which
+// run in row order: a survey of many rows on a line, on an arc and too wide
+// to be a position is classified alike on one thread and on three.
+TEST(DegenerateGeometry, ManyRowsAreClassifiedAlikeOnOneThreadAndOnThree) {
+  Site site;
+  site.range_sigma_m = 0.01;
+  site.tolerance_m = 0.15;
+  std::vector<internal::TransponderGeometry> geometry;
+  Survey survey;
+  for (int t = 0; t < 30; ++t) {
+    const bool arc = t % 3 == 1;
+    const double radius95 = t % 3 == 2 ? 9.0 : 0.05;
+    const internal::Vec2 transponder(40.0 + t, 12.0 + 0.5 * t);
+    internal::TransponderGeometry g;
+    for (int k = 0; k < 60; ++k) {
+      const double x = 2.0 * k;
+      const internal::Vec2 b(x, arc ? 0.01 * (x - 60.0) * (x - 60.0) : 0.0);
+      const double noise = 0.01 * std::sin(1.7 * k + 0.3 * t);
+      g.anchors.push_back(
+          internal::Anchor{b, std::sqrt((transponder - b).squaredNorm() + 9.0) + noise, 3.0});
+    }
+    g.solved = transponder;
+    geometry.push_back(g);
+    TransponderResult row;
+    row.id = t + 1;
+    row.x_m = transponder.x();
+    row.y_m = transponder.y();
+    row.sigma_x_m = row.sigma_y_m = radius95 / 2.45;
+    row.cov_xy_m2 = 0.0;
+    row.error_radius95_m = radius95;
+    row.status = radius95 <= site.tolerance_m ? TransponderStatus::kOk : TransponderStatus::kPoor;
+    survey.transponders.push_back(row);
+  }
+  // The drive held: the joint cost is every row's 1/2 sum e^2, row t at *position.
+  const internal::RefinementFrom refine_from = [&](int moved, internal::Vec2* position) {
+    double cost = 0.0;
+    for (std::size_t t = 0; t < geometry.size(); ++t) {
+      const internal::Vec2 at = static_cast<int>(t) == moved ? *position : geometry[t].solved;
+      for (const internal::Anchor& a : geometry[t].anchors) {
+        const double e = std::sqrt((at - a.point).squaredNorm() + a.dz * a.dz) - a.range_m;
+        cost += 0.5 * e * e;
+      }
+    }
+    return cost;
+  };
+  Survey one = survey;
+  Survey three = survey;
+  internal::classify_degenerate_geometry(geometry, site, refine_from, &one, 1);
+  internal::classify_degenerate_geometry(geometry, site, refine_from, &three, 3);
+  int ambiguous = 0;
+  int unobservable = 0;
+  for (std::size_t t = 0; t < geometry.size(); ++t) {
+    SCOPED_TRACE("row " + std::to_string(t));
+    const TransponderResult& a = one.transponders[t];
+    const TransponderResult& b = three.transponders[t];
+    EXPECT_EQ(a.status, b.status);
+    EXPECT_EQ(std::isnan(a.x_m), std::isnan(b.x_m));
+    if (!std::isnan(a.x_m)) {
+      EXPECT_EQ(a.x_m, b.x_m);
+      EXPECT_EQ(a.y_m, b.y_m);
+    }
+    ambiguous += a.status == TransponderStatus::kAmbiguous;
+    unobservable += a.status == TransponderStatus::kUnobservable;
+  }
+  EXPECT_EQ(ambiguous, 10) << "the rows on the line";
+  EXPECT_EQ(unobservable, 10) << "the rows too wide to be a position";
+  EXPECT_EQ(three.summary.transponders_ok, 10) << "the rows on the arc";
+}
+
 // The table carries both candidates of an ambiguous row and reads tables
 // written before the columns existed.
 TEST(AmbiguousTable, BothCandidatesRoundTrip) {

@@ -2,9 +2,11 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 
+#include "block_system.h"
 #include "multilateration.h"
 #include "uncertainty.h"
 
@@ -168,10 +170,47 @@ MirrorTest test_mirror_image(const Problem& problem, const State& state,
 
 void classify_degenerate_geometry(const std::vector<TransponderGeometry>& geometry,
                                   const Site& site, const RefinementFrom& refine_from,
-                                  Survey* survey) {
+                                  Survey* survey, int threads) {
   Summary& summary = survey->summary;
   const double sigma0_squared =
       site.range_sigma_m * site.range_sigma_m * std::max(1.0, summary.variance_factor);
+  // Each row's own look (observable, its mirror image with the drive held)
+  // reads only its geometry: taken on the cores first (the port's 604 were
+  // 0.12 s on one), the joint refinements after it in row order as before.
+  struct Look {
+    bool observable = false;
+    MirrorTest held;
+  };
+  std::vector<Look> looks(geometry.size());
+  const int rows = static_cast<int>(geometry.size());
+  WorkerPool pool(thread_count(threads, rows));
+  std::atomic<int> next{0};
+  pool.run(pool.size(), [&](int /*worker*/, int /*begin*/, int /*end*/) {
+    for (int t = next++; t < rows; t = next++) {
+      const TransponderResult& row = survey->transponders[static_cast<std::size_t>(t)];
+      if (row.status != TransponderStatus::kOk && row.status != TransponderStatus::kPoor) {
+        continue;
+      }
+      const TransponderGeometry& g = geometry[static_cast<std::size_t>(t)];
+      const std::vector<Anchor>& anchors = g.anchors;
+      // A linearised covariance describes errors small against the distances
+      // they were measured over; a 95 % radius of a fifth of the typical
+      // horizontal distance to the antenna is no position any more.
+      std::vector<double> distances;
+      distances.reserve(anchors.size());
+      for (const Anchor& a : anchors) {
+        distances.push_back((g.solved - a.point).norm());
+      }
+      const double typical_distance = median(distances);
+      Look& look = looks[static_cast<std::size_t>(t)];
+      look.observable = anchors.size() >= 3 && row.error_radius95_m <= 0.2 * typical_distance;
+      if (look.observable) {
+        // Two candidates within the tolerance of each other are one answer.
+        look.held = test_mirror_with_anchors(anchors, g.solved, g.fixed, g.known, sigma0_squared,
+                                             site.tolerance_m);
+      }
+    }
+  });
   double solved_cost = kNotGiven;  // the joint cost of the solution, refined once when needed
   for (std::size_t t = 0; t < geometry.size(); ++t) {
     TransponderResult& row = survey->transponders[t];
@@ -180,24 +219,13 @@ void classify_degenerate_geometry(const std::vector<TransponderGeometry>& geomet
     }
     const TransponderGeometry& g = geometry[t];
     const std::vector<Anchor>& anchors = g.anchors;
-    // A linearised covariance describes errors small against the distances
-    // they were measured over; a 95 % radius of a fifth of the typical
-    // horizontal distance to the antenna is no position any more.
-    std::vector<double> distances;
-    distances.reserve(anchors.size());
-    for (const Anchor& a : anchors) {
-      distances.push_back((g.solved - a.point).norm());
-    }
-    const double typical_distance = median(distances);
-    if (anchors.size() < 3 || !(row.error_radius95_m <= 0.2 * typical_distance)) {
+    if (!looks[t].observable) {
       row.x_m = row.y_m = row.sigma_x_m = row.sigma_y_m = row.cov_xy_m2 = kNotGiven;
       row.error_radius95_m = kNotGiven;
       row.status = TransponderStatus::kUnobservable;
       continue;
     }
-    // Two candidates within the tolerance of each other are one answer.
-    const MirrorTest held = test_mirror_with_anchors(anchors, g.solved, g.fixed, g.known,
-                                                     sigma0_squared, site.tolerance_m);
+    const MirrorTest& held = looks[t].held;
     if (!held.tested || !held.distinct) {
       continue;  // the mirror image is no minimum even for this drive: the drive decides
     }
@@ -249,17 +277,24 @@ void classify_degenerate_geometry(const std::vector<TransponderGeometry>& geomet
 
 void classify_degenerate_geometry(const Problem& problem, const Site& site, const State& state,
                                   const std::vector<char>& allowed,
-                                  const JointRefinement& refine_jointly, Survey* survey) {
+                                  const JointRefinement& refine_jointly, Survey* survey,
+                                  int threads) {
   const std::vector<std::vector<int>> by_transponder =
       used_observations_by_transponder(problem, state, allowed);
-  std::vector<TransponderGeometry> geometry(static_cast<std::size_t>(problem.num_transponders()));
-  for (int t = 0; t < problem.num_transponders(); ++t) {
-    TransponderGeometry& g = geometry[static_cast<std::size_t>(t)];
-    g.anchors = anchors_from_positions(problem, state, by_transponder[static_cast<std::size_t>(t)]);
-    g.solved = state.transponder[t];
-    g.fixed = problem.fixed[t];
-    g.known = problem.known[t];
-  }
+  const int p = problem.num_transponders();
+  std::vector<TransponderGeometry> geometry(static_cast<std::size_t>(p));
+  WorkerPool pool(thread_count(threads, p));
+  std::atomic<int> next{0};
+  pool.run(pool.size(), [&](int /*worker*/, int /*begin*/, int /*end*/) {
+    for (int t = next++; t < p; t = next++) {
+      TransponderGeometry& g = geometry[static_cast<std::size_t>(t)];
+      g.anchors =
+          anchors_from_positions(problem, state, by_transponder[static_cast<std::size_t>(t)]);
+      g.solved = state.transponder[t];
+      g.fixed = problem.fixed[t];
+      g.known = problem.known[t];
+    }
+  });
   const RefinementFrom refine_from = [&](int t, Vec2* position) {
     State refined = state;
     if (t >= 0) {
@@ -271,7 +306,7 @@ void classify_degenerate_geometry(const Problem& problem, const Site& site, cons
     }
     return cost;
   };
-  classify_degenerate_geometry(geometry, site, refine_from, survey);
+  classify_degenerate_geometry(geometry, site, refine_from, survey, threads);
 }
 
 }  // namespace lprcal::internal

@@ -78,13 +78,15 @@ using RefinementFrom = std::function<double(int t, Vec2* position)>;
 // survey is refined from the mirrored state, since a drive reconstructed with
 // the transponder on one side has bent to it, and the two joint costs are
 // compared: (cost difference) / sigma0^2 against kMirrorChiSquare.
+// The rows' own tests run on `threads` (SolveOptions::threads' meaning).
 void classify_degenerate_geometry(const std::vector<TransponderGeometry>& geometry,
                                   const Site& site, const RefinementFrom& refine_from,
-                                  Survey* survey);
+                                  Survey* survey, int threads = 1);
 
 // The same for the per-cycle survey: its geometry from the cycles' positions.
 void classify_degenerate_geometry(const Problem& problem, const Site& site, const State& state,
                                   const std::vector<char>& allowed,
-                                  const JointRefinement& refine_jointly, Survey* survey);
+                                  const JointRefinement& refine_jointly, Survey* survey,
+                                  int threads = 1);
 
 }  // namespace lprcal::internal

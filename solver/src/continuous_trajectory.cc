@@ -1594,7 +1594,8 @@ Survey solve_continuous(const Drive& drive, const Site& site, const Odometry* od
   if (summary.termination == TerminationType::kConvergence) {
     report("mirror test", 0.95);
     classify_degenerate_geometry(geometry_of(model, values), site,
-                                 refinement_from(model, layout, options, values), &survey);
+                                 refinement_from(model, layout, options, values), &survey,
+                                 options.threads);
     mark_conflicting(second_places, &survey);
   }
   summary.total_seconds = seconds_since(started);
