@@ -59,6 +59,37 @@ INSTANTIATE_TEST_SUITE_P(Seed, AcceptanceTest,
                                             ::testing::Range(1, 6)),
                          case_name);
 
+// From 20 000 cycles on, the solve's per-cycle stages (the residual test,
+// the underdetermined cycles, the mirror test's rows) and its refinements
+// split the drive over the threads: one thread and two must give the same
+// survey, up to the rounding of sums taken in two parts.
+TEST(ThreadsTest, ALongDriveIsSurveyedAlikeOnOneThreadAndOnTwo) {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 2;
+  options.cycles = 24000;
+  const Simulation simulation = simulate(options);
+  SolveOptions one_thread;
+  one_thread.threads = 1;
+  SolveOptions two_threads;
+  two_threads.threads = 2;
+  const Survey one = solve(simulation.drive, simulation.site, one_thread);
+  const Survey two = solve(simulation.drive, simulation.site, two_threads);
+  ASSERT_EQ(one.summary.termination, TerminationType::kConvergence) << one.summary.one_line();
+  ASSERT_EQ(two.summary.termination, TerminationType::kConvergence) << two.summary.one_line();
+  EXPECT_EQ(one.summary.ranges_rejected, two.summary.ranges_rejected);
+  EXPECT_EQ(one.summary.ranges_used, two.summary.ranges_used);
+  ASSERT_EQ(one.transponders.size(), two.transponders.size());
+  for (std::size_t t = 0; t < one.transponders.size(); ++t) {
+    SCOPED_TRACE("transponder " + std::to_string(one.transponders[t].id));
+    EXPECT_EQ(one.transponders[t].status, two.transponders[t].status);
+    EXPECT_NEAR(one.transponders[t].x_m, two.transponders[t].x_m, 1e-6);
+    EXPECT_NEAR(one.transponders[t].y_m, two.transponders[t].y_m, 1e-6);
+    EXPECT_EQ(one.transponders[t].ranges_rejected, two.transponders[t].ranges_rejected);
+  }
+  EXPECT_EQ(testing::rows_neither_ok_nor_known(two), "");
+}
+
 // Beyond the five acceptance seeds, what must hold on every seed is honesty:
 // either the survey is right, or the solve says it did not converge. Never a
 // wrong table marked ok. (The loop's straight roads make its start values the

@@ -124,25 +124,37 @@ internal::LmResult run_refinement(
 }
 
 // The allowed ranges' residuals of the active cycles and transponders, in
-// drive order, with their observations.
+// drive order, with their observations. Each thread takes a stretch of the
+// drive; the stretches are joined in order.
 struct Residuals {
   std::vector<int> obs;
   std::vector<double> magnitude;  // |predicted - measured|
 };
 Residuals allowed_residuals(const Problem& problem, const State& state,
-                            const std::vector<char>& allowed) {
-  Residuals residuals;
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    if (state.position_active[k] == 0) {
-      continue;
-    }
-    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      if (allowed[o] != 0 && state.transponder_active[problem.obs[o].transponder] != 0) {
-        residuals.obs.push_back(o);
-        residuals.magnitude.push_back(std::abs(
-            internal::predicted_range(problem, state, problem.obs[o], k) - problem.obs[o].range_m));
+                            const std::vector<char>& allowed, int threads) {
+  internal::WorkerPool pool(internal::thread_count(threads, problem.num_cycles() / 10000));
+  std::vector<Residuals> stretch(static_cast<std::size_t>(pool.size()));
+  pool.run(problem.num_cycles(), [&](int worker, int begin, int end) {
+    Residuals& mine = stretch[static_cast<std::size_t>(worker)];
+    for (int k = begin; k < end; ++k) {
+      if (state.position_active[k] == 0) {
+        continue;
+      }
+      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+        if (allowed[o] != 0 && state.transponder_active[problem.obs[o].transponder] != 0) {
+          mine.obs.push_back(o);
+          mine.magnitude.push_back(
+              std::abs(internal::predicted_range(problem, state, problem.obs[o], k) -
+                       problem.obs[o].range_m));
+        }
       }
     }
+  });
+  Residuals residuals = std::move(stretch[0]);
+  for (std::size_t w = 1; w < stretch.size(); ++w) {
+    residuals.obs.insert(residuals.obs.end(), stretch[w].obs.begin(), stretch[w].obs.end());
+    residuals.magnitude.insert(residuals.magnitude.end(), stretch[w].magnitude.begin(),
+                               stretch[w].magnitude.end());
   }
   return residuals;
 }
@@ -159,8 +171,8 @@ double robust_sigma(double sigma, std::vector<double> magnitudes) {
 
 // The larger of the stated sigma and a robust estimate from the allowed ranges' residuals.
 double residual_sigma(const Problem& problem, const State& state, double sigma,
-                      const std::vector<char>& allowed) {
-  return robust_sigma(sigma, allowed_residuals(problem, state, allowed).magnitude);
+                      const std::vector<char>& allowed, int threads) {
+  return robust_sigma(sigma, allowed_residuals(problem, state, allowed, threads).magnitude);
 }
 
 // Residual test: ranges far from the fitted geometry (multipath, gross errors)
@@ -168,8 +180,8 @@ double residual_sigma(const Problem& problem, const State& state, double sigma,
 // estimate, so a site with a pessimistic sigma is not over-pruned either.
 // The residuals are computed once for both (twice was 40 ms a test on the port).
 int reject_outliers(const Problem& problem, const State& state, double sigma, double reject_sigmas,
-                    std::vector<char>* allowed) {
-  const Residuals residuals = allowed_residuals(problem, state, *allowed);
+                    int threads, std::vector<char>* allowed) {
+  const Residuals residuals = allowed_residuals(problem, state, *allowed, threads);
   const double limit = reject_sigmas * robust_sigma(sigma, residuals.magnitude);
   int rejected = 0;
   for (std::size_t r = 0; r < residuals.obs.size(); ++r) {
@@ -187,34 +199,49 @@ int reject_outliers(const Problem& problem, const State& state, double sigma, do
 // A free transponder needs three (fewer determine nothing and make the system
 // singular).
 void deactivate_underdetermined(const Problem& problem, const std::vector<char>& allowed,
-                                State* state) {
+                                int threads, State* state) {
+  // Each cycle's test reads the transponders and writes only its own entry:
+  // the cycles are split over the threads, their counts summed after.
+  internal::WorkerPool pool(internal::thread_count(threads, problem.num_cycles() / 10000));
+  const auto workers = static_cast<std::size_t>(pool.size());
+  std::vector<std::vector<int>> per_transponder_of(workers);
+  std::vector<char> changed_by(workers, 0);
   for (int pass = 0; pass < 3; ++pass) {
+    pool.run(problem.num_cycles(), [&](int worker, int begin, int end) {
+      std::vector<int>& per_transponder = per_transponder_of[static_cast<std::size_t>(worker)];
+      per_transponder.assign(problem.num_transponders(), 0);
+      char& changed = changed_by[static_cast<std::size_t>(worker)];
+      changed = 0;
+      for (int k = begin; k < end; ++k) {
+        if (state->position_active[k] == 0) {
+          continue;
+        }
+        int count = 0;
+        for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+          if (allowed[o] != 0 && state->transponder_active[problem.obs[o].transponder] != 0) {
+            ++count;
+          }
+        }
+        if (count < 3 || !internal::lines_of_sight_cross(problem, allowed, *state, k)) {
+          state->position_active[k] = 0;
+          changed = 1;
+          continue;
+        }
+        for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+          if (allowed[o] != 0) {
+            ++per_transponder[problem.obs[o].transponder];
+          }
+        }
+      }
+    });
     // A pass that takes nothing out leaves the next one the same question.
-    bool changed = false;
-    std::vector<int> per_transponder(problem.num_transponders(), 0);
-    for (int k = 0; k < problem.num_cycles(); ++k) {
-      if (state->position_active[k] == 0) {
-        continue;
-      }
-      int count = 0;
-      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-        if (allowed[o] != 0 && state->transponder_active[problem.obs[o].transponder] != 0) {
-          ++count;
-        }
-      }
-      if (count < 3 || !internal::lines_of_sight_cross(problem, allowed, *state, k)) {
-        state->position_active[k] = 0;
-        changed = true;
-        continue;
-      }
-      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-        if (allowed[o] != 0) {
-          ++per_transponder[problem.obs[o].transponder];
-        }
-      }
-    }
+    bool changed = std::find(changed_by.begin(), changed_by.end(), 1) != changed_by.end();
     for (int t = 0; t < problem.num_transponders(); ++t) {
-      if (state->transponder_active[t] != 0 && !problem.fully_known(t) && per_transponder[t] < 3) {
+      int ranges = 0;
+      for (const std::vector<int>& per_transponder : per_transponder_of) {
+        ranges += per_transponder[static_cast<std::size_t>(t)];
+      }
+      if (state->transponder_active[t] != 0 && !problem.fully_known(t) && ranges < 3) {
         state->transponder_active[t] = 0;
         changed = true;
       }
@@ -412,7 +439,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
         }
       }
     }
-    deactivate_underdetermined(problem, allowed, &state);
+    deactivate_underdetermined(problem, allowed, options.threads, &state);
     const State start_state = state;
     report("screening", 0.3);
     const auto refine_started = std::chrono::steady_clock::now();
@@ -445,7 +472,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     }
     report("residual test", 0.6);
     summary.ranges_rejected =
-        reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
+        reject_outliers(problem, state, sigma, options.reject_sigmas, options.threads, &allowed);
     // Multipath takes a few per cent of a transponder's ranges; losing a quarter
     // means the transponder itself is misplaced. Place it afresh and test again.
     constexpr double kMisplacedShare = 0.25;
@@ -454,7 +481,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
       allowed = base_allowed;
       screen();
       summary.ranges_rejected =
-          reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
+          reject_outliers(problem, state, sigma, options.reject_sigmas, options.threads, &allowed);
     }
     // A cycle that lost a quarter of its ranges sits in a wrong local minimum
     // that its remaining ranges happen to fit; place it by consensus.
@@ -463,7 +490,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
                                                      flip_scale, &state) > 0) {
       screen();
       summary.ranges_rejected =
-          reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
+          reject_outliers(problem, state, sigma, options.reject_sigmas, options.threads, &allowed);
     }
     // Reflections only lengthen a range: a cycle placed where a reflection
     // fits and a clean range does not is placed again, the whole drive
@@ -479,7 +506,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     const int kReflectionRounds = has_priors(problem) ? 0 : 3;
     std::vector<char> test_again;  // after the first round: what the screening changed
     for (int round = 0; round < kReflectionRounds; ++round) {
-      reflection.sigma_m = residual_sigma(problem, state, sigma, allowed);
+      reflection.sigma_m = residual_sigma(problem, state, sigma, allowed, options.threads);
       const State tested = state;
       const std::vector<char> tested_allowed = allowed;
       const int moved = internal::place_cycles_one_sided(problem, reflection, &allowed, &state,
@@ -499,14 +526,14 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
         screen();
       }
       summary.ranges_rejected =
-          reject_outliers(problem, state, sigma, options.reject_sigmas, &allowed);
+          reject_outliers(problem, state, sigma, options.reject_sigmas, options.threads, &allowed);
       // A cycle whose ranges, placement and transponders are where the test
       // left them would be judged as it was (its moves included, which
       // changed its placement).
       test_again = internal::cycles_to_test_again(problem, tested, tested_allowed, state, allowed,
                                                   kRetestTolerance * sigma);
     }
-    deactivate_underdetermined(problem, allowed, &state);
+    deactivate_underdetermined(problem, allowed, options.threads, &state);
     report("final refine", 0.75);
     if (options.objective == Objective::kSeed) {
       // The paper's F is minimised from the start values, on the ranges the
@@ -701,9 +728,9 @@ bool settle_sides_of_partly_known(const Problem& problem, const Site& site,
   chosen->state = std::move(best);
   chosen->allowed = base_allowed;
   Summary& summary = chosen->summary;
-  summary.ranges_rejected =
-      reject_outliers(problem, chosen->state, sigma, options.reject_sigmas, &chosen->allowed);
-  deactivate_underdetermined(problem, chosen->allowed, &chosen->state);
+  summary.ranges_rejected = reject_outliers(problem, chosen->state, sigma, options.reject_sigmas,
+                                            options.threads, &chosen->allowed);
+  deactivate_underdetermined(problem, chosen->allowed, options.threads, &chosen->state);
   const internal::LmResult lm =
       run_refinement(problem, options, options.objective, options.loss, chosen->allowed, sigma,
                      &chosen->state, &summary.linear_solver);
@@ -1265,7 +1292,7 @@ Survey solve_per_cycle(const Drive& drive, const Site& site, const SolveOptions&
       return lm.termination == TerminationType::kFailure ? kNotGiven : lm.final_cost;
     };
     internal::classify_degenerate_geometry(problem, site, chosen.state, chosen.allowed,
-                                           refine_jointly, &survey);
+                                           refine_jointly, &survey, options.threads);
     // Ranges from two places (a transponder moved, or ids swapped halfway):
     // its rejected ranges agree on a second place of their own.
     const std::vector<internal::TransponderRanges> ranges =
