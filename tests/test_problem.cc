@@ -48,6 +48,31 @@ TEST(ProblemTest, FlaggedRangesAreKeptOutAndCountedPerTransponder) {
   EXPECT_DOUBLE_EQ(problem.height_difference[0], 2.0);
 }
 
+// A range's transponder index comes from a table over the ids' span where it
+// is small and by bisection where it is not (ids up to 2^31 - 1): both must
+// give the sorted id's index, whichever order the drive lists them in, and a
+// negative id too.
+TEST(ProblemTest, TransponderIdsOfAWideSpanAreIndexedAsANarrowOne) {
+  for (const int far_id : {90, 2000000000}) {
+    SCOPED_TRACE("largest id " + std::to_string(far_id));
+    Drive drive;
+    drive.source = "drive.csv";
+    const std::vector<int> ids = {far_id, 3, 1, -4, 2, 3};
+    for (int cycle = 1; cycle <= 2; ++cycle) {
+      for (int id : ids) {
+        drive.ranges.push_back(RangeMeasurement{id, 10.0 + id % 7, cycle});
+      }
+    }
+    const Problem problem = build_problem(drive, site_fixing_the_frame());
+    ASSERT_EQ(problem.transponder_ids, (std::vector<int>{-4, 1, 2, 3, far_id}));
+    ASSERT_EQ(problem.num_obs(), 12);
+    for (const Observation& obs : problem.obs) {
+      EXPECT_EQ(problem.transponder_ids[obs.transponder],
+                drive.ranges[obs.drive_index].transponder);
+    }
+  }
+}
+
 // The problem indexes cycles and transponders by sorted id, whatever order
 // the drive lists its ranges in: a drive whose cycles come out of order and
 // whose first range of a cycle has no time gives each cycle its own ranges

@@ -4,8 +4,8 @@
 #include <cmath>
 #include <iterator>
 #include <map>
-#include <set>
 #include <string>
+#include <unordered_set>
 
 #include "lprcal/error.h"
 
@@ -58,11 +58,17 @@ Problem build_problem(const Drive& drive, const Site& site) {
   // each cycle is looked up once per run of its ranges and inserted at the end
   // of the map when it is the largest so far (on the port, 1.2 M ranges with
   // std::map lookups per range were half a second on one core).
-  std::set<int> ids;
+  // The ids by hash, sorted once at the end: a std::set insert per range was
+  // a tree walk per range (45 ms of the port's 1.2 M).
+  std::unordered_set<int> id_set;
   std::map<std::int64_t, double> cycle_time;
   auto last_cycle = cycle_time.end();
+  int last_id = 0;
   for (const RangeMeasurement& r : drive.ranges) {
-    ids.insert(r.transponder);
+    if (id_set.empty() || r.transponder != last_id) {
+      id_set.insert(r.transponder);
+      last_id = r.transponder;
+    }
     if (last_cycle == cycle_time.end() || last_cycle->first != r.cycle) {
       const bool largest = cycle_time.empty() || std::prev(cycle_time.end())->first < r.cycle;
       last_cycle = largest ? cycle_time.emplace_hint(cycle_time.end(), r.cycle, r.time_s)
@@ -75,6 +81,8 @@ Problem build_problem(const Drive& drive, const Site& site) {
   if (drive.ranges.empty()) {
     throw InputError(drive_name, 0, "", "drive has no ranges");
   }
+  std::vector<int> ids(id_set.begin(), id_set.end());
+  std::sort(ids.begin(), ids.end());
   // The start values pack four transponder indices into one 64-bit key.
   constexpr std::size_t kMaxTransponders = 65535;
   if (ids.size() > kMaxTransponders) {
@@ -83,14 +91,14 @@ Problem build_problem(const Drive& drive, const Site& site) {
                          std::to_string(kMaxTransponders) + " in one drive");
   }
   for (const TransponderSpec& spec : site.transponders) {
-    if (ids.count(spec.id) == 0) {
+    if (!std::binary_search(ids.begin(), ids.end(), spec.id)) {
       throw InputError(
           site_name, spec.source_line, "transponder.id",
           "transponder " + std::to_string(spec.id) + " is not in the drive " + drive_name);
     }
   }
 
-  problem.transponder_ids.assign(ids.begin(), ids.end());
+  problem.transponder_ids = std::move(ids);
   std::map<int, int> transponder_index;
   for (int t = 0; t < problem.num_transponders(); ++t) {
     const int id = problem.transponder_ids[t];
@@ -155,7 +163,22 @@ Problem build_problem(const Drive& drive, const Site& site) {
     }
     return last_index;
   };
+  // By a table over the ids' span where it is small (ids are a unit's
+  // numbers, a few thousand at most as a rule), else by bisection: two
+  // bisections per range were 40 ms of the port's build.
+  const int first_id = problem.transponder_ids.front();
+  const long long id_span = static_cast<long long>(problem.transponder_ids.back()) - first_id + 1;
+  std::vector<int> index_of_id;
+  if (id_span <= 1 << 20) {
+    index_of_id.assign(static_cast<std::size_t>(id_span), -1);
+    for (int t = 0; t < problem.num_transponders(); ++t) {
+      index_of_id[static_cast<std::size_t>(problem.transponder_ids[t] - first_id)] = t;
+    }
+  }
   auto transponder_of = [&](int id) {
+    if (!index_of_id.empty()) {
+      return index_of_id[static_cast<std::size_t>(static_cast<long long>(id) - first_id)];
+    }
     return static_cast<int>(
         std::lower_bound(problem.transponder_ids.begin(), problem.transponder_ids.end(), id) -
         problem.transponder_ids.begin());
