@@ -367,6 +367,55 @@ TEST(ThinnedStart, ATransponderTheStartMissedIsLocatedFromThePositions) {
   EXPECT_EQ(state.transponder_active[rare], 0);
 }
 
+// A cycle that lost most of its ranges is placed again by consensus, on the
+// cores from 20 000 cycles on: cycles thrown 30 m off with their ranges
+// rejected come back to the truth, the others stay, and one thread and three
+// move the same cycles to the same places.
+TEST(RelocateMostlyRejectedPositions, MisplacedCyclesComeBackAlikeOnOneThreadAndOnThree) {
+  const PortRoute route;
+  const Problem& problem = route.problem;
+  const State truth = testing::true_state(problem, route.simulation);
+  State thrown = truth;
+  std::vector<char> allowed = route.allowed;
+  std::vector<int> misplaced;
+  for (int k = 100; k < problem.num_cycles(); k += 997) {
+    if (problem.cycle_begin[k + 1] - problem.cycle_begin[k] < 5) {
+      continue;
+    }
+    misplaced.push_back(k);
+    thrown.position[k] += Vec2(30.0, -20.0);
+    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+      allowed[o] = 0;
+    }
+  }
+  ASSERT_GE(misplaced.size(), 15u);
+  State one = thrown;
+  State three = thrown;
+  std::vector<char> one_allowed = allowed;
+  std::vector<char> three_allowed = allowed;
+  const int moved_one =
+      relocate_mostly_rejected_positions(problem, &one_allowed, 0.25, 0.09, &one, 1);
+  const int moved_three =
+      relocate_mostly_rejected_positions(problem, &three_allowed, 0.25, 0.09, &three, 3);
+  EXPECT_EQ(moved_one, static_cast<int>(misplaced.size()));
+  EXPECT_EQ(moved_three, moved_one);
+  EXPECT_EQ(one.position, three.position);
+  EXPECT_EQ(one_allowed, three_allowed);
+  // Consensus, not the truth: a cycle whose ranges carry a reflection can
+  // settle where more of them agree (one of the 17 here, 5 m off).
+  std::size_t back = 0;
+  for (int k : misplaced) {
+    back += (three.position[k] - truth.position[k]).norm() < 0.2;
+    EXPECT_EQ(three_allowed[problem.cycle_begin[k]], 1) << "cycle " << k << "'s ranges allowed";
+  }
+  EXPECT_GE(10 * back, 9 * misplaced.size()) << back << " of " << misplaced.size() << " back";
+  for (int k = 0; k < problem.num_cycles(); ++k) {
+    if (std::find(misplaced.begin(), misplaced.end(), k) == misplaced.end()) {
+      ASSERT_EQ(three.position[k], truth.position[k]) << "cycle " << k << " moved";
+    }
+  }
+}
+
 // The block candidates' counter against std::map: every key's count, across
 // several growths of the table, key 0 and the top bit included.
 TEST(KeyCounter, CountsEveryKeyAsAMapWould) {

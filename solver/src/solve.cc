@@ -487,7 +487,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     // that its remaining ranges happen to fit; place it by consensus.
     constexpr double kMisplacedCycleShare = 0.25;
     if (internal::relocate_mostly_rejected_positions(problem, &allowed, kMisplacedCycleShare,
-                                                     flip_scale, &state) > 0) {
+                                                     flip_scale, &state, options.threads) > 0) {
       screen();
       summary.ranges_rejected =
           reject_outliers(problem, state, sigma, options.reject_sigmas, options.threads, &allowed);

@@ -1622,37 +1622,43 @@ int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& al
 }
 
 int relocate_mostly_rejected_positions(const Problem& problem, std::vector<char>* allowed,
-                                       double share, double loss_scale_m, State* state) {
+                                       double share, double loss_scale_m, State* state,
+                                       int threads) {
   const RobustLoss loss{Loss::kCauchy, loss_scale_m};
   const double limit = 3.0 * loss_scale_m;
-  int moved = 0;
-  for (int k = 0; k < problem.num_cycles(); ++k) {
-    if (state->position_active[k] == 0) {
-      continue;
-    }
-    // Counted before the anchors are made: most cycles lose none of their ranges.
-    int seen = 0;
-    int rejected = 0;
-    for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-      const bool located_transponder = state->transponder_active[problem.obs[o].transponder] != 0;
-      seen += located_transponder;
-      rejected += located_transponder && (*allowed)[o] == 0;
-    }
-    if (seen < 3 || rejected <= share * static_cast<double>(seen)) {
-      continue;
-    }
-    const std::vector<Anchor> anchors = anchors_from_transponders(problem, *state, k);
-    const LocatedPoint located = locate_point(anchors, loss);
-    if (located.ok && consensus_score(anchors, located.best.point, limit) >
-                          consensus_score(anchors, state->position[k], limit)) {
-      state->position[k] = located.best.point;
-      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
-        (*allowed)[o] = 1;
+  // Each cycle is located from the transponders alone and writes only its
+  // own position and ranges: the cycles are split over the threads.
+  WorkerPool pool(thread_count(threads, problem.num_cycles() / 10000));
+  std::vector<int> moved_by(static_cast<std::size_t>(pool.size()), 0);
+  pool.run(problem.num_cycles(), [&](int worker, int begin, int end) {
+    for (int k = begin; k < end; ++k) {
+      if (state->position_active[k] == 0) {
+        continue;
       }
-      ++moved;
+      // Counted before the anchors are made: most cycles lose none of their ranges.
+      int seen = 0;
+      int rejected = 0;
+      for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+        const bool located_transponder = state->transponder_active[problem.obs[o].transponder] != 0;
+        seen += located_transponder;
+        rejected += located_transponder && (*allowed)[o] == 0;
+      }
+      if (seen < 3 || rejected <= share * static_cast<double>(seen)) {
+        continue;
+      }
+      const std::vector<Anchor> anchors = anchors_from_transponders(problem, *state, k);
+      const LocatedPoint located = locate_point(anchors, loss);
+      if (located.ok && consensus_score(anchors, located.best.point, limit) >
+                            consensus_score(anchors, state->position[k], limit)) {
+        state->position[k] = located.best.point;
+        for (int o = problem.cycle_begin[k]; o < problem.cycle_begin[k + 1]; ++o) {
+          (*allowed)[o] = 1;
+        }
+        ++moved_by[static_cast<std::size_t>(worker)];
+      }
     }
-  }
-  return moved;
+  });
+  return std::accumulate(moved_by.begin(), moved_by.end(), 0);
 }
 
 Alignment align_to_known_coordinates(const Problem& problem, State* state) {

@@ -57,9 +57,11 @@ int relocate_mostly_rejected(const Problem& problem, const std::vector<char>& al
 
 // The same for positions: a cycle that lost more than `share` of its ranges is
 // located afresh from all of them and moved where more of them agree; the
-// ranges of a moved cycle are allowed again (the caller re-tests them).
+// ranges of a moved cycle are allowed again (the caller re-tests them). The
+// cycles are split over `threads` (SolveOptions::threads' meaning).
 int relocate_mostly_rejected_positions(const Problem& problem, std::vector<char>* allowed,
-                                       double share, double loss_scale_m, State* state);
+                                       double share, double loss_scale_m, State* state,
+                                       int threads = 1);
 
 // Rigid motion, optionally mirrored, that best maps `state` onto the known
 // coordinates; applied to the state. Reports the rms misfit of the known
