@@ -484,11 +484,22 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
           reject_outliers(problem, state, sigma, options.reject_sigmas, options.threads, &allowed);
     }
     // A cycle that lost a quarter of its ranges sits in a wrong local minimum
-    // that its remaining ranges happen to fit; place it by consensus.
+    // that its remaining ranges happen to fit; place it by consensus. Each is
+    // placed by a robust fit to its ranges, so where they are a thousandth of
+    // the drive or fewer (the port: 26 of 200 000) the transponders they see
+    // hardly move for them: their ranges are tested again where they are
+    // placed, and the reflection test's screening or the final refinement
+    // takes them up, rather than a screening of the whole drive for them
+    // (3 iterations, 0.4 s on the port).
     constexpr double kMisplacedCycleShare = 0.25;
-    if (internal::relocate_mostly_rejected_positions(problem, &allowed, kMisplacedCycleShare,
-                                                     flip_scale, &state, options.threads) > 0) {
-      screen();
+    const int relocated = internal::relocate_mostly_rejected_positions(
+        problem, &allowed, kMisplacedCycleShare, flip_scale, &state, options.threads);
+    if (relocated > 0) {
+      const auto placed = std::count_if(state.position_active.begin(), state.position_active.end(),
+                                        [](char active) { return active != 0; });
+      if (1000LL * relocated > placed) {
+        screen();
+      }
       summary.ranges_rejected =
           reject_outliers(problem, state, sigma, options.reject_sigmas, options.threads, &allowed);
     }
