@@ -486,7 +486,8 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     // A cycle that lost a quarter of its ranges sits in a wrong local minimum
     // that its remaining ranges happen to fit; place it by consensus. Each is
     // placed by a robust fit to its ranges, so where they are a thousandth of
-    // the drive or fewer (the port: 26 of 200 000) the transponders they see
+    // the drive or fewer (the port: 26 of 200 000; hall, loop and seed with
+    // every effect 0.15-1 %, screened as before) the transponders they see
     // hardly move for them: their ranges are tested again where they are
     // placed, and the reflection test's screening or the final refinement
     // takes them up, rather than a screening of the whole drive for them
@@ -525,15 +526,23 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
       if (moved == 0) {
         break;
       }
-      // The first round's moves are the reflections the start fitted (the
-      // port: 185 cycles, median 0.77 m), and the drive is screened on them.
+      // The first round's moves are the reflections the start fitted, and the
+      // drive is screened on them where they are more than a thousandth of
+      // it (hall, loop and seed with every effect: 0.1-5 % in each pass).
+      // Each moved cycle sits at the fit of the ranges it explains; on the
+      // port (185 cycles of 200 000, median 0.77 m) and the terminal the final
+      // refinement takes them up, as it takes up the retest rounds' (the
+      // screening was 2-3 iterations, 0.3-0.4 s on the port).
+      //
       // A retest round judges only what that screening changed and moves a
       // few cycles by centimetres (the port: 13, then 17, median 5 cm), each
       // already at the fit of the ranges it explains. Screening the whole
       // drive again for them took 5 iterations each (0.7 s on the port) and
       // moved no row of the real-world table beyond its fourth digit; the
       // final refinement takes them up (docs/performance.md).
-      if (round == 0) {
+      if (round == 0 &&
+          1000LL * moved > std::count_if(state.position_active.begin(), state.position_active.end(),
+                                         [](char active) { return active != 0; })) {
         screen();
       }
       summary.ranges_rejected =
