@@ -2,9 +2,10 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
-#include <map>
+#include <numeric>
 #include <unordered_map>
 
 #include "block_system.h"
@@ -176,20 +177,36 @@ RangeSeries filter_range_series(const Drive& drive, const RangeSeriesOptions& op
   // The cycle's instant, as build_problem takes it: its first time in drive
   // order. Looked up once per range here, not in an ordered map per range in
   // the loop below (two lookups per range of a 200 000-cycle drive).
+  // A cycle's ranges follow one another as a rule, so each run of them is
+  // looked up once (a lookup per range was 40 ms of the port's filter).
   std::unordered_map<std::int64_t, double> first_time;
   first_time.reserve(n / 4 + 16);
-  for (const RangeMeasurement& r : drive.ranges) {
-    auto [it, inserted] = first_time.emplace(r.cycle, r.time_s);
-    if (!inserted && std::isnan(it->second)) {
-      it->second = r.time_s;
+  {
+    std::unordered_map<std::int64_t, double>::iterator run = first_time.end();
+    for (const RangeMeasurement& r : drive.ranges) {
+      if (run == first_time.end() || run->first != r.cycle) {
+        run = first_time.emplace(r.cycle, r.time_s).first;
+      }
+      if (std::isnan(run->second)) {
+        run->second = r.time_s;
+      }
     }
   }
   std::vector<double> cycle_time(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    cycle_time[i] = first_time[drive.ranges[i].cycle];
+  {
+    std::unordered_map<std::int64_t, double>::const_iterator run = first_time.end();
+    for (std::size_t i = 0; i < n; ++i) {
+      if (run == first_time.end() || run->first != drive.ranges[i].cycle) {
+        run = first_time.find(drive.ranges[i].cycle);
+      }
+      cycle_time[i] = run->second;
+    }
   }
 
-  std::map<int, std::vector<Point>> by_transponder;
+  // Each transponder's series, found by hash (a std::map lookup per range
+  // was another 40 ms of the port's filter).
+  std::unordered_map<int, std::size_t> series_of_id;
+  std::vector<std::vector<Point>> series;
   for (std::size_t i = 0; i < n; ++i) {
     const RangeMeasurement& r = drive.ranges[i];
     if (r.error_code != 0) {
@@ -197,24 +214,27 @@ RangeSeries filter_range_series(const Drive& drive, const RangeSeriesOptions& op
     }
     const double time = drive.has_time && std::isfinite(r.time_s) ? at_file_resolution(r.time_s)
                                                                   : static_cast<double>(r.cycle);
-    by_transponder[r.transponder].push_back({time, r.range_m, static_cast<int>(i)});
+    const auto [it, inserted] = series_of_id.emplace(r.transponder, series.size());
+    if (inserted) {
+      series.emplace_back();
+    }
+    series[it->second].push_back({time, r.range_m, static_cast<int>(i)});
     if (drive.has_time && std::isfinite(r.time_s) && std::abs(r.time_s - cycle_time[i]) > 1e-6) {
       result.polled_within_cycle = true;
     }
   }
-  std::vector<std::vector<Point>*> series;
-  std::vector<long long> first_range;  // of each series, counted over all series
-  long long ranges_in_series = 0;
-  for (auto& [id, points] : by_transponder) {
-    series.push_back(&points);
-    first_range.push_back(ranges_in_series);
-    ranges_in_series += static_cast<long long>(points.size());
-  }
+  // The longest series first, each taken by the next free thread: two
+  // fixed shares of the ranges left one thread a third of the filter alone
+  // on the port. A series writes only its own ranges' entries, so the
+  // result does not depend on who filters it.
+  std::vector<std::size_t> longest_first(series.size());
+  std::iota(longest_first.begin(), longest_first.end(), std::size_t{0});
+  std::stable_sort(
+      longest_first.begin(), longest_first.end(),
+      [&series](std::size_t a, std::size_t b) { return series[a].size() > series[b].size(); });
 
   const double sigma = options.range_sigma_m;
-  // Each series is filtered on its own and writes only its own ranges'
-  // entries, so the transponders are split over the threads, balanced by their
-  // ranges; the result does not depend on the split.
+  // Each series is filtered on its own, on whichever thread takes it (below).
   const int threads = thread_count(options.threads);
   std::vector<int> multipath_count(static_cast<std::size_t>(threads), 0);
   std::vector<int> aligned_count(multipath_count.size(), 0);
@@ -283,15 +303,10 @@ RangeSeries filter_range_series(const Drive& drive, const RangeSeriesOptions& op
     }
   };
   WorkerPool pool(static_cast<int>(multipath_count.size()));
-  const long long total = std::max(1LL, ranges_in_series);
-  const int chunks = pool.size();
-  pool.run(chunks, [&](int worker, int begin, int end) {
-    // Chunk c takes the series that start in the c-th share of all ranges.
-    for (std::size_t j = 0; j < series.size(); ++j) {
-      const long long chunk = first_range[j] * chunks / total;
-      if (chunk >= begin && chunk < end) {
-        filter_one(*series[j], worker);
-      }
+  std::atomic<std::size_t> next{0};
+  pool.run(pool.size(), [&](int worker, int /*begin*/, int /*end*/) {
+    for (std::size_t j = next++; j < longest_first.size(); j = next++) {
+      filter_one(series[longest_first[j]], worker);
     }
   });
   for (std::size_t w = 0; w < multipath_count.size(); ++w) {
