@@ -442,26 +442,5 @@ TEST(KeyCounter, CountsEveryKeyAsAMapWould) {
   EXPECT_EQ(counted, expected);
 }
 
-// The block candidates count on several threads and merge the counters: the
-// merged counts are those of one counter that saw every key.
-TEST(KeyCounter, MergedCountersCountAsOneThatSawEveryKey) {
-  KeyCounter all;
-  KeyCounter first;
-  KeyCounter second;
-  test_problems::Rng rng(7);
-  for (int i = 0; i < 40000; ++i) {
-    const std::uint64_t key = static_cast<std::uint64_t>(rng.index(5000)) << 16;
-    all.add(key);
-    (i % 3 == 0 ? first : second).add(key);
-  }
-  first.merge(second);
-  std::map<std::uint64_t, int> merged;
-  std::map<std::uint64_t, int> expected;
-  first.for_each([&merged](std::uint64_t key, int count) { merged[key] = count; });
-  all.for_each([&expected](std::uint64_t key, int count) { expected[key] = count; });
-  EXPECT_GT(expected.size(), 4000u);
-  EXPECT_EQ(merged, expected);
-}
-
 }  // namespace
 }  // namespace lprcal::internal

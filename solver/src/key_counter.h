@@ -15,7 +15,7 @@ namespace lprcal::internal {
 // solve's samples, on one thread.
 class KeyCounter {
  public:
-  void add(std::uint64_t key, int count = 1) {
+  void add(std::uint64_t key) {
     if (2 * (size_ + 1) > slots_.size()) {
       grow();
     }
@@ -24,12 +24,7 @@ class KeyCounter {
       slot.key = key;
       ++size_;
     }
-    slot.count += count;
-  }
-  // Every key of `other` with its count added: counters of separate shares
-  // of the work summed.
-  void merge(const KeyCounter& other) {
-    other.for_each([this](std::uint64_t key, int count) { add(key, count); });
+    ++slot.count;
   }
   template <typename Visit>
   void for_each(Visit visit) const {

@@ -72,57 +72,43 @@ struct BlockSolution {
 };
 
 std::vector<Block> candidate_blocks(const Problem& problem, const Visibility& visibility,
-                                    int max_candidates, int threads) {
+                                    int max_candidates) {
   constexpr int kBlockSize = 4;
   constexpr int kMaxPerCycle = 9;
   constexpr int kMaxCountedCycles = 30000;
+  KeyCounter counts;
   const int n = problem.num_cycles();
   const int stride = std::max(1, n / kMaxCountedCycles);
-  const int sampled = (n + stride - 1) / stride;
-  // Each thread counts its stretch of the sampled cycles, the counts summed
-  // after: the ranking below is by count, then key, so it is the same on any
-  // number of threads (on one, the port's counting was 0.1 s).
-  WorkerPool pool(thread_count(threads, sampled / 2000));
-  std::vector<KeyCounter> counts_of(static_cast<std::size_t>(pool.size()));
-  pool.run(sampled, [&](int worker, int begin, int end) {
-    KeyCounter& counts = counts_of[static_cast<std::size_t>(worker)];
-    std::vector<std::pair<double, int>> seen;
+  std::vector<std::pair<double, int>> seen;
+  for (int k = 0; k < n; k += stride) {
+    seen.clear();
+    for (int o : visibility.by_cycle[k]) {
+      seen.push_back({problem.obs[o].range_m, problem.obs[o].transponder});
+    }
+    if (static_cast<int>(seen.size()) < kBlockSize) {
+      continue;
+    }
+    std::sort(seen.begin(), seen.end());
+    seen.resize(std::min<std::size_t>(seen.size(), kMaxPerCycle));
     std::vector<int> ids;
-    for (int sample = begin; sample < end; ++sample) {
-      const int k = sample * stride;
-      seen.clear();
-      for (int o : visibility.by_cycle[k]) {
-        seen.push_back({problem.obs[o].range_m, problem.obs[o].transponder});
-      }
-      if (static_cast<int>(seen.size()) < kBlockSize) {
-        continue;
-      }
-      std::sort(seen.begin(), seen.end());
-      seen.resize(std::min<std::size_t>(seen.size(), kMaxPerCycle));
-      ids.clear();
-      for (const auto& s : seen) {
-        ids.push_back(s.second);
-      }
-      std::sort(ids.begin(), ids.end());
-      const int m = static_cast<int>(ids.size());
-      for (int a = 0; a < m; ++a) {
-        for (int b = a + 1; b < m; ++b) {
-          for (int c = b + 1; c < m; ++c) {
-            for (int d = c + 1; d < m; ++d) {
-              const std::uint64_t key = static_cast<std::uint64_t>(ids[a]) |
-                                        (static_cast<std::uint64_t>(ids[b]) << 16) |
-                                        (static_cast<std::uint64_t>(ids[c]) << 32) |
-                                        (static_cast<std::uint64_t>(ids[d]) << 48);
-              counts.add(key);
-            }
+    for (const auto& s : seen) {
+      ids.push_back(s.second);
+    }
+    std::sort(ids.begin(), ids.end());
+    const int m = static_cast<int>(ids.size());
+    for (int a = 0; a < m; ++a) {
+      for (int b = a + 1; b < m; ++b) {
+        for (int c = b + 1; c < m; ++c) {
+          for (int d = c + 1; d < m; ++d) {
+            const std::uint64_t key = static_cast<std::uint64_t>(ids[a]) |
+                                      (static_cast<std::uint64_t>(ids[b]) << 16) |
+                                      (static_cast<std::uint64_t>(ids[c]) << 32) |
+                                      (static_cast<std::uint64_t>(ids[d]) << 48);
+            counts.add(key);
           }
         }
       }
     }
-  });
-  KeyCounter& counts = counts_of[0];
-  for (std::size_t w = 1; w < counts_of.size(); ++w) {
-    counts.merge(counts_of[w]);
   }
   std::vector<std::pair<int, std::uint64_t>> ranked;
   counts.for_each([&ranked](std::uint64_t key, int count) {
@@ -688,8 +674,7 @@ class Grower {
     }
     if (!*cache) {
       cache->reset(new BlockCache);
-      const std::vector<Block> blocks =
-          candidate_blocks(problem_, visibility_, kMaxBlocks, threads_);
+      const std::vector<Block> blocks = candidate_blocks(problem_, visibility_, kMaxBlocks);
       std::vector<BlockSolution> solutions = solve_blocks(blocks);
       for (BlockSolution& solution : solutions) {
         if (solution.ok && solution.score >= kMinBlockSpread) {
