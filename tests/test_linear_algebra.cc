@@ -176,6 +176,17 @@ Eigen::VectorXd reference_step(const Problem& problem, const ActiveSet& active,
   return expand(problem, layout, x);
 }
 
+// The solver's step [dT; dB] at damping lambda; empty (and a failure) where it refuses.
+Eigen::VectorXd step_of(SchurSolver* solver, const BlockSystem& system, double lambda) {
+  std::vector<Vec2> dT;
+  std::vector<Vec2> dB;
+  if (!solver->solve(system, lambda, &dT, &dB)) {
+    ADD_FAILURE() << solver->linear_solver_name() << " refused the system at lambda " << lambda;
+    return {};
+  }
+  return concatenate(dT, dB);
+}
+
 double relative_error(const Eigen::VectorXd& value, const Eigen::VectorXd& reference) {
   return (value - reference).norm() / reference.norm();
 }
@@ -801,15 +812,9 @@ TEST(SchurSolverTest, AWindowOfTheDriveIsSplitByItsRangesAndSolvedAsOnOneThread)
   ASSERT_GT(used_by[0] + used_by[1], 100);
   EXPECT_LE(std::abs(used_by[0] - used_by[1]), 2 * largest_cycle)
       << used_by[0] << " and " << used_by[1] << " used ranges";
-  std::vector<Vec2> one_dT;
-  std::vector<Vec2> one_dB;
-  std::vector<Vec2> two_dT;
-  std::vector<Vec2> two_dB;
-  ASSERT_TRUE(one.solve(system, 1e-4, &one_dT, &one_dB));
-  ASSERT_TRUE(two.solve(system, 1e-4, &two_dT, &two_dB));
-  const Eigen::VectorXd a = concatenate(one_dT, one_dB);
+  const Eigen::VectorXd a = step_of(&one, system, 1e-4);
   ASSERT_GT(a.norm(), 1e-3);
-  EXPECT_LT(relative_error(concatenate(two_dT, two_dB), a), 1e-12);
+  EXPECT_LT(relative_error(step_of(&two, system, 1e-4), a), 1e-12);
 }
 
 // Reduced matrices built directly: slots for the diagonal and a band of neighbours, values
