@@ -193,6 +193,16 @@ int reject_outliers(const Problem& problem, const State& state, double sigma, do
   return rejected;
 }
 
+// Whether `moved` cycles, each placed again by a robust fit to its own
+// ranges, are more than a thousandth of the drive's placed cycles and worth
+// a screening of the whole drive; fewer hardly move the transponders they
+// see, and the next refinement takes them up.
+bool worth_a_screening(int moved, const State& state) {
+  const auto placed = std::count_if(state.position_active.begin(), state.position_active.end(),
+                                    [](char active) { return active != 0; });
+  return 1000LL * moved > placed;
+}
+
 // Unknowns left with too few ranges are taken out. A position needs three: with
 // two it has two mirror solutions and, exactly determined, says nothing about
 // the transponders; and lines of sight that cross (lines_of_sight_cross).
@@ -496,9 +506,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     const int relocated = internal::relocate_mostly_rejected_positions(
         problem, &allowed, kMisplacedCycleShare, flip_scale, &state, options.threads);
     if (relocated > 0) {
-      const auto placed = std::count_if(state.position_active.begin(), state.position_active.end(),
-                                        [](char active) { return active != 0; });
-      if (1000LL * relocated > placed) {
+      if (worth_a_screening(relocated, state)) {
         screen();
       }
       summary.ranges_rejected =
@@ -540,9 +548,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
       // drive again for them took 5 iterations each (0.7 s on the port) and
       // moved no row of the real-world table beyond its fourth digit; the
       // final refinement takes them up (docs/performance.md).
-      if (round == 0 &&
-          1000LL * moved > std::count_if(state.position_active.begin(), state.position_active.end(),
-                                         [](char active) { return active != 0; })) {
+      if (round == 0 && worth_a_screening(moved, state)) {
         screen();
       }
       summary.ranges_rejected =
