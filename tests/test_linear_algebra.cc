@@ -656,10 +656,15 @@ TEST(ThreadCount, NoMoreThanThePiecesAndAtLeastOne) {
   EXPECT_EQ(thread_count(2, 0), 1);
   EXPECT_EQ(thread_count(100, 1000), 64);
   EXPECT_EQ(thread_count(0, 1000), thread_count(0));
+  // A light pass over the cycles: one thread per 10 000 of them.
+  EXPECT_EQ(cycle_pass_threads(2, 19999), 1);
+  EXPECT_EQ(cycle_pass_threads(2, 20000), 2);
+  EXPECT_EQ(cycle_pass_threads(8, 35000), 3);
+  EXPECT_EQ(cycle_pass_threads(1, 200000), 1);
 }
 
 TEST(SchurSolverTest, ThreadedReductionMatchesSerialAndReference) {
-  // From 20000 cycles on the reduction runs in per-thread partial sums on the solver's
+  // From 2000 active cycles on the reduction runs in per-thread partial sums on the solver's
   // worker pool (block_system.cc, kMinCyclesForThreads); the result must not depend on it
   // (beyond rounding), however often the pool is reused.
   const TestProblem test =

@@ -71,6 +71,11 @@ int thread_count(int requested, int pieces) {
   return std::min(thread_count(requested), std::max(1, pieces));
 }
 
+int cycle_pass_threads(int requested, int cycles) {
+  constexpr int kCyclesPerThread = 10000;
+  return thread_count(requested, cycles / kCyclesPerThread);
+}
+
 WorkerPool::WorkerPool(int threads) {
   for (int w = 1; w < threads; ++w) {
     workers_.emplace_back([this, w] { loop(w); });

@@ -53,6 +53,11 @@ int thread_count(int requested);
 // The threads for `pieces` independent pieces of work: thread_count(requested),
 // no more than the pieces, at least 1.
 int thread_count(int requested, int pieces);
+// The threads for one light pass over a drive's cycles (a residual, a count,
+// a test per cycle): one per 10 000 cycles, so a drive of fewer than 20 000
+// stays on one thread (such a pass is a few milliseconds there). The solve's
+// residual test, underdetermined cycles and relocated cycles share it.
+int cycle_pass_threads(int requested, int cycles);
 
 // Threads kept for the life of a SchurSolver: the per-cycle loops of every LM
 // iteration are split over them without starting a thread each time (a fresh

@@ -132,7 +132,7 @@ struct Residuals {
 };
 Residuals allowed_residuals(const Problem& problem, const State& state,
                             const std::vector<char>& allowed, int threads) {
-  internal::WorkerPool pool(internal::thread_count(threads, problem.num_cycles() / 10000));
+  internal::WorkerPool pool(internal::cycle_pass_threads(threads, problem.num_cycles()));
   std::vector<Residuals> stretch(static_cast<std::size_t>(pool.size()));
   pool.run(problem.num_cycles(), [&](int worker, int begin, int end) {
     Residuals& mine = stretch[static_cast<std::size_t>(worker)];
@@ -212,7 +212,7 @@ void deactivate_underdetermined(const Problem& problem, const std::vector<char>&
                                 int threads, State* state) {
   // Each cycle's test reads the transponders and writes only its own entry:
   // the cycles are split over the threads, their counts summed after.
-  internal::WorkerPool pool(internal::thread_count(threads, problem.num_cycles() / 10000));
+  internal::WorkerPool pool(internal::cycle_pass_threads(threads, problem.num_cycles()));
   const auto workers = static_cast<std::size_t>(pool.size());
   std::vector<std::vector<int>> per_transponder_of(workers);
   std::vector<char> changed_by(workers, 0);

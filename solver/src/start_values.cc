@@ -1613,7 +1613,7 @@ int relocate_mostly_rejected_positions(const Problem& problem, std::vector<char>
   const double limit = 3.0 * loss_scale_m;
   // Each cycle is located from the transponders alone and writes only its
   // own position and ranges: the cycles are split over the threads.
-  WorkerPool pool(thread_count(threads, problem.num_cycles() / 10000));
+  WorkerPool pool(cycle_pass_threads(threads, problem.num_cycles()));
   std::vector<int> moved_by(static_cast<std::size_t>(pool.size()), 0);
   pool.run(problem.num_cycles(), [&](int worker, int begin, int end) {
     for (int k = begin; k < end; ++k) {
