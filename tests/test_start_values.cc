@@ -15,6 +15,7 @@
 #include "lprcal/simulate.h"
 #include "multilateration.h"
 #include "problem.h"
+#include "range_series.h"
 #include "start_values.h"
 #include "support/small_problem.h"
 #include "support/test_support.h"
@@ -99,6 +100,56 @@ TEST(StartValueGrowth, TheStartIsTheSameOnOneThreadAsOnThree) {
   }
   EXPECT_LT(worst, 1e-6) << "largest difference of a transponder between the thread counts";
 }
+
+// Loop seeds 4 and 5 (default effects) each drive stretches where a cycle
+// sees no settled transponder at all: its position is fitted to the undecided
+// ones and the track, and a run of such positions voted two transponders onto
+// their mirror images in unison, which spread to 8 more (17-217 m off) until
+// the first attempt was refused and the solve started again from elsewhere
+// (2 and 3 start attempts). A side now needs votes from anchored positions
+// too: the first attempt's start has every transponder near the truth. In
+// loop seed 12 such votes are all there is early on, and right: held back for
+// good, the growth took a wrong turn, so a stalled growth settles them anyway.
+class FirstAttemptStart : public ::testing::TestWithParam<unsigned> {};
+
+TEST_P(FirstAttemptStart, SidesAreNotSettledByUnanchoredPositionsAlone) {
+  SimulationOptions simulation_options;
+  simulation_options.kind = SiteKind::kLoop;
+  simulation_options.seed = GetParam();
+  const Simulation simulation = simulate(simulation_options);
+  // As solve() starts it: the ranges the series filter took for multipath left out.
+  RangeSeriesOptions series_options;
+  series_options.range_sigma_m = simulation.site.range_sigma_m;
+  const RangeSeries series = filter_range_series(simulation.drive, series_options);
+  Drive aligned = simulation.drive;
+  for (std::size_t i = 0; i < aligned.ranges.size(); ++i) {
+    aligned.ranges[i].range_m = series.aligned_range_m[i];
+  }
+  const Problem problem = build_problem(aligned, simulation.site);
+  std::vector<char> allowed(static_cast<std::size_t>(problem.num_obs()), 1);
+  for (int o = 0; o < problem.num_obs(); ++o) {
+    allowed[o] =
+        series.multipath[static_cast<std::size_t>(problem.obs[o].drive_index)] != 0 ? 0 : 1;
+  }
+  StartOptions options;
+  options.range_sigma_m = simulation.site.range_sigma_m;
+  options.attempt = 0;
+  State state;
+  const StartResult start = compute_start_values(problem, allowed, options, &state);
+  ASSERT_TRUE(start.ok) << start.message;
+  ASSERT_EQ(start.transponders_located, problem.num_transponders());
+  std::map<long long, Vec2> truth;
+  for (const TruePosition& t : simulation.truth) {
+    truth[t.key] = Vec2(t.x_m, t.y_m);
+  }
+  double worst = 0.0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    worst = std::max(worst, (state.transponder[t] - truth.at(problem.transponder_ids[t])).norm());
+  }
+  EXPECT_LT(worst, 1.0) << "worst start-value error of a transponder, loop seed " << GetParam();
+}
+
+INSTANTIATE_TEST_SUITE_P(LoopSeeds, FirstAttemptStart, ::testing::Values(4U, 5U, 12U));
 
 TEST(StartCycleStride, ThinsOnlyDrivesLongerThanTwiceTheTarget) {
   EXPECT_EQ(start_cycle_stride(20000, 604, 20000), 1) << "the port route in 20 000 cycles";

@@ -738,6 +738,8 @@ class Grower {
     side_line_.assign(problem_.num_transponders(), Line{});
     votes_mirrored_.assign(problem_.num_transponders(), 0.0);
     votes_as_located_.assign(problem_.num_transponders(), 0.0);
+    anchored_votes_mirrored_.assign(problem_.num_transponders(), 0.0);
+    anchored_votes_as_located_.assign(problem_.num_transponders(), 0.0);
     anchors_at_check_.assign(problem_.num_transponders(), 0);
     grow();
     result.windowed_growth_refinements = windowed_growth_refinements_;
@@ -1159,8 +1161,11 @@ class Grower {
       return false;
     }
     // With fewer than two settled transponders some choice of mirror images
-    // always fits: the position carries the track on, but it is soft, neither
-    // placing transponders nor voting, lest a drifting track spread its error.
+    // always fits: the position carries the track on, but it is soft, placing
+    // no transponders lest a drifting track spread its error. It still votes
+    // (soft votes settle many sides correctly), but a side is settled only with
+    // support from positions that hold on to a settled transponder
+    // (settle_sides_by_votes).
     const bool firm = anchors.size() >= 2;
     // A soft track is followed only a short way from the last firm position:
     // long enough to round a corner, too short to wander off into a ghost.
@@ -1179,7 +1184,11 @@ class Grower {
       }
       const double margin = std::min(other - fit.cost, 10.0 * decisive_cost());
       const int t = undecided[u].transponder;
-      (((best >> u) & 1) != 0 ? votes_mirrored_[t] : votes_as_located_[t]) += margin;
+      const bool for_mirror = ((best >> u) & 1) != 0;
+      (for_mirror ? votes_mirrored_[t] : votes_as_located_[t]) += margin;
+      if (!anchors.empty()) {
+        (for_mirror ? anchored_votes_mirrored_[t] : anchored_votes_as_located_[t]) += margin;
+      }
     }
     state_.position[k] = fit.point;
     state_.position_active[k] = 1;
@@ -1187,7 +1196,8 @@ class Grower {
   }
 
   // Settles undecided sides once the votes of the positions off their line agree.
-  void settle_sides_by_votes() {
+  int settle_sides_by_votes(bool need_anchored) {
+    int settled = 0;
     const double needed = 20.0 * decisive_cost();
     for (int t = 0; t < problem_.num_transponders(); ++t) {
       if (side_uncertain_[t] == 0) {
@@ -1197,6 +1207,21 @@ class Grower {
       const double against = votes_as_located_[t];
       if (std::max(for_mirror, against) < needed ||
           std::min(for_mirror, against) > 0.2 * std::max(for_mirror, against)) {
+        continue;
+      }
+      // A position located from none of the settled transponders is fitted to
+      // the undecided ones and the track alone; where that track has drifted, a
+      // run of such positions votes for the wrong sides in unison (loop seed 5:
+      // transponders 3 and 12 mirrored on their votes only, 8 transponders
+      // 17-217 m off and the first start attempt refused). So part of the
+      // winning side's evidence must come from positions with an anchor; a
+      // third of what is needed, 0.1 let loop seed 4 go wrong the same way.
+      // Early in some drives such votes are all there is and they are right
+      // (loop seed 12: transponders 2 and 21), so where the growth stalls the
+      // sides held back settle on the votes they have (grow()).
+      const double anchored =
+          for_mirror > against ? anchored_votes_mirrored_[t] : anchored_votes_as_located_[t];
+      if (need_anchored && anchored < kMinAnchoredVoteShare * needed) {
         continue;
       }
       if (for_mirror > against) {
@@ -1210,7 +1235,10 @@ class Grower {
       side_uncertain_[t] = 0;
       transponders_moved();
       votes_mirrored_[t] = votes_as_located_[t] = 0.0;
+      anchored_votes_mirrored_[t] = anchored_votes_as_located_[t] = 0.0;
+      ++settled;
     }
+    return settled;
   }
 
   bool try_locate_transponder(int t) {
@@ -1319,7 +1347,7 @@ class Grower {
           changed |= try_locate_position(k, j);
         }
       }
-      settle_sides_by_votes();
+      settle_sides_by_votes(/*need_anchored=*/true);
       // Transponders, best observed first.
       std::vector<std::pair<int, int>> order;
       for (int t = 0; t < p; ++t) {
@@ -1354,6 +1382,11 @@ class Grower {
         changed = changed || progressed;
       }
       if (!changed) {
+        // Stalled: the sides held back for want of anchored votes settle on
+        // the votes they have, and the growth goes on from them.
+        if (settle_sides_by_votes(/*need_anchored=*/false) > 0) {
+          continue;
+        }
         break;
       }
     }
@@ -1497,6 +1530,9 @@ class Grower {
   std::vector<Line> side_line_;         // the line each undecided transponder was seen from
   std::vector<double> votes_mirrored_;  // evidence from positions off that line
   std::vector<double> votes_as_located_;
+  std::vector<double> anchored_votes_mirrored_;  // the part from positions with an anchor
+  std::vector<double> anchored_votes_as_located_;
+  static constexpr double kMinAnchoredVoteShare = 0.3;
   std::vector<int> anchors_at_check_;
   std::vector<Vec2> transponder_at_refine_;  // the state at the last growth refinement
   std::vector<char> transponder_active_at_refine_;
