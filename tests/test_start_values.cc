@@ -101,18 +101,23 @@ TEST(StartValueGrowth, TheStartIsTheSameOnOneThreadAsOnThree) {
   EXPECT_LT(worst, 1e-6) << "largest difference of a transponder between the thread counts";
 }
 
-// Loop seeds 4 and 5 (default effects) each drive stretches where a cycle
-// sees no settled transponder at all: its position is fitted to the undecided
-// ones and the track, and a run of such positions voted two transponders onto
-// their mirror images in unison, which spread to 8 more (17-217 m off) until
-// the first attempt was refused and the solve started again from elsewhere
-// (2 and 3 start attempts). A side now needs votes from anchored positions
-// too: the first attempt's start has every transponder near the truth. In
-// loop seed 12 such votes are all there is early on, and right: held back for
-// good, the growth took a wrong turn, so a stalled growth settles them anyway.
+// Loop drives whose first start attempt went wrong, each for a reason of the
+// growth that settles the transponders' sides:
+// - Seeds 4 and 5 (default effects) drive stretches where a cycle sees no
+//   settled transponder at all: its position is fitted to the undecided ones
+//   and the track, and a run of such positions voted two transponders onto
+//   their mirror images in unison, which spread to 8 more (17-217 m off) until
+//   the first attempt was refused (2 and 3 start attempts). A side now needs
+//   votes from anchored positions too.
+// - In seed 12 such votes are all there is early on, and right: held back for
+//   good, the growth took a wrong turn, so a stalled growth settles them anyway.
+// - Seed 11's east road sees only transponders placed, undecided, from the
+//   roads before and after it, and no pass along it was ever located: 6 of
+//   them were left 28-136 m off and every attempt was refused. A stalled
+//   growth now settles such sides jointly, on the cycles it could not reach.
 class FirstAttemptStart : public ::testing::TestWithParam<unsigned> {};
 
-TEST_P(FirstAttemptStart, SidesAreNotSettledByUnanchoredPositionsAlone) {
+TEST_P(FirstAttemptStart, PlacesEveryTransponderNearTheTruth) {
   SimulationOptions simulation_options;
   simulation_options.kind = SiteKind::kLoop;
   simulation_options.seed = GetParam();
@@ -149,7 +154,7 @@ TEST_P(FirstAttemptStart, SidesAreNotSettledByUnanchoredPositionsAlone) {
   EXPECT_LT(worst, 1.0) << "worst start-value error of a transponder, loop seed " << GetParam();
 }
 
-INSTANTIATE_TEST_SUITE_P(LoopSeeds, FirstAttemptStart, ::testing::Values(4U, 5U, 12U));
+INSTANTIATE_TEST_SUITE_P(LoopSeeds, FirstAttemptStart, ::testing::Values(4U, 5U, 11U, 12U));
 
 TEST(StartCycleStride, ThinsOnlyDrivesLongerThanTwiceTheTarget) {
   EXPECT_EQ(start_cycle_stride(20000, 604, 20000), 1) << "the port route in 20 000 cycles";

@@ -1241,6 +1241,186 @@ class Grower {
     return settled;
   }
 
+  // Settles the sides of undecided transponders together, from the cycles no
+  // growth reached. A stretch of road whose transponders were all placed from
+  // the straight roads before and after it is seen only from cycles that need
+  // their sides to be located, and the track entering it is soft: loop seed
+  // 11's east road (9 transponders placed undecided from the roads at either
+  // end, its five passes of about 150 cycles each never located, the votes of
+  // the soft entries contradictory) left 6 of them 28-136 m off and all three
+  // start attempts refused. Each unlocated cycle is located for every choice
+  // of sides of the undecided transponders it sees; the choice for all of
+  // them that explains those cycles best settles each side whose other
+  // choice costs decisively more. Returns the sides settled.
+  int settle_sides_jointly() {
+    std::vector<int> slot(static_cast<std::size_t>(problem_.num_transponders()), -1);
+    std::vector<int> members;
+    for (int t = 0; t < problem_.num_transponders(); ++t) {
+      if (side_uncertain_[t] != 0 && state_.transponder_active[t] != 0) {
+        members.push_back(t);
+      }
+    }
+    if (members.empty()) {
+      return 0;
+    }
+    // The unlocated cycles that see an undecided transponder, and how many
+    // of them see each.
+    std::vector<int> cycles;
+    std::vector<int> views(static_cast<std::size_t>(problem_.num_transponders()), 0);
+    for (int k = 0; k < problem_.num_cycles(); ++k) {
+      if (state_.position_active[k] != 0) {
+        continue;
+      }
+      bool sees = false;
+      for (int o : visibility_.by_cycle[k]) {
+        const int t = problem_.obs[o].transponder;
+        if (side_uncertain_[t] != 0 && state_.transponder_active[t] != 0) {
+          ++views[static_cast<std::size_t>(t)];
+          sees = true;
+        }
+      }
+      if (sees) {
+        cycles.push_back(k);
+      }
+    }
+    // The most seen, as many as an enumeration of their choices allows.
+    std::sort(members.begin(), members.end(), [&](int a, int b) {
+      return views[static_cast<std::size_t>(a)] != views[static_cast<std::size_t>(b)]
+                 ? views[static_cast<std::size_t>(a)] > views[static_cast<std::size_t>(b)]
+                 : a < b;
+    });
+    while (!members.empty() && views[static_cast<std::size_t>(members.back())] == 0) {
+      members.pop_back();
+    }
+    if (members.size() > kMaxJointSides) {
+      members.resize(kMaxJointSides);
+    }
+    if (members.empty()) {
+      return 0;
+    }
+    for (std::size_t m = 0; m < members.size(); ++m) {
+      slot[static_cast<std::size_t>(members[m])] = static_cast<int>(m);
+    }
+    // Consecutive cycles tell much the same: every stride-th is enough.
+    const std::size_t stride = std::max<std::size_t>(1, cycles.size() / kMaxJointCycles);
+    // Per cycle, the members it sees (bit i of its local choice is member
+    // seen[i]) and the robust cost of its best location for each choice.
+    struct CycleChoices {
+      std::vector<int> seen;
+      std::vector<double> cost;
+      std::vector<char> fits;  // the location's residuals within acceptance
+    };
+    std::vector<CycleChoices> table;
+    for (std::size_t c = 0; c < cycles.size(); c += stride) {
+      const int k = cycles[c];
+      std::vector<Anchor> decided;
+      std::vector<Anchor> as_located;
+      std::vector<int> seen;
+      for (int o : visibility_.by_cycle[k]) {
+        const int t = problem_.obs[o].transponder;
+        if (state_.transponder_active[t] == 0) {
+          continue;
+        }
+        const Anchor anchor{state_.transponder[t], problem_.obs[o].range_m,
+                            problem_.height_difference[t]};
+        if (side_uncertain_[t] == 0) {
+          decided.push_back(anchor);
+        } else if (slot[static_cast<std::size_t>(t)] >= 0 && seen.size() < kMaxJointCycleSides) {
+          as_located.push_back(anchor);
+          seen.push_back(slot[static_cast<std::size_t>(t)]);
+        }
+      }
+      // Four ranges at least: with three, some choice nearly always fits.
+      if (seen.empty() || decided.size() + seen.size() < 4) {
+        continue;
+      }
+      CycleChoices choices;
+      choices.seen = seen;
+      const int combinations = 1 << seen.size();
+      choices.cost.assign(static_cast<std::size_t>(combinations), 0.0);
+      choices.fits.assign(static_cast<std::size_t>(combinations), 0);
+      for (int combination = 0; combination < combinations; ++combination) {
+        std::vector<Anchor> anchors = decided;
+        for (std::size_t i = 0; i < seen.size(); ++i) {
+          Anchor anchor = as_located[i];
+          if (((combination >> i) & 1) != 0) {
+            anchor.point =
+                mirror(side_line_[members[static_cast<std::size_t>(seen[i])]], anchor.point);
+          }
+          anchors.push_back(anchor);
+        }
+        const LocatedPoint located = locate_point(anchors, loss_);
+        // A choice no point fits costs what every range as an outlier would.
+        double cost = 0.0;
+        for (const Anchor& anchor : anchors) {
+          cost += 0.5 * loss_.rho(anchor.range_m * anchor.range_m);
+        }
+        if (located.ok && located.best.cost < cost) {
+          cost = located.best.cost;
+          choices.fits[static_cast<std::size_t>(combination)] =
+              located.best.median_abs_residual <= accept_median_ ? 1 : 0;
+        }
+        choices.cost[static_cast<std::size_t>(combination)] = cost;
+      }
+      table.push_back(std::move(choices));
+    }
+    if (table.empty()) {
+      return 0;
+    }
+    const std::uint32_t choices_of_all = 1U << members.size();
+    std::vector<double> total(choices_of_all, 0.0);
+    std::vector<int> fitting(choices_of_all, 0);
+    for (std::uint32_t choice = 0; choice < choices_of_all; ++choice) {
+      for (const CycleChoices& cycle : table) {
+        int local = 0;
+        for (std::size_t i = 0; i < cycle.seen.size(); ++i) {
+          local |= static_cast<int>((choice >> cycle.seen[i]) & 1U) << i;
+        }
+        total[choice] += cycle.cost[static_cast<std::size_t>(local)];
+        fitting[choice] += cycle.fits[static_cast<std::size_t>(local)];
+      }
+    }
+    const std::uint32_t best =
+        static_cast<std::uint32_t>(std::min_element(total.begin(), total.end()) - total.begin());
+    // A choice that leaves most of these cycles unexplained says the
+    // transponders are wrong in more than their sides.
+    if (2 * fitting[best] < static_cast<int>(table.size())) {
+      return 0;
+    }
+    const double needed = 20.0 * decisive_cost();
+    int settled = 0;
+    for (std::size_t m = 0; m < members.size(); ++m) {
+      double other = std::numeric_limits<double>::infinity();
+      for (std::uint32_t choice = 0; choice < choices_of_all; ++choice) {
+        if (((choice ^ best) >> m & 1U) != 0) {
+          other = std::min(other, total[choice]);
+        }
+      }
+      if (other - total[best] < needed) {
+        continue;
+      }
+      const int t = members[m];
+      if ((best >> m & 1U) != 0) {
+        state_.transponder[t] = mirror(side_line_[t], state_.transponder[t]);
+      }
+      const PointFit fit = fit_point(position_anchors(t), state_.transponder[t], loss_);
+      if (fit.point.allFinite()) {
+        state_.transponder[t] = fit.point;
+      }
+      side_uncertain_[t] = 0;
+      votes_mirrored_[t] = votes_as_located_[t] = 0.0;
+      anchored_votes_mirrored_[t] = anchored_votes_as_located_[t] = 0.0;
+      ++settled;
+    }
+    if (settled > 0) {
+      transponders_moved();
+    }
+    return settled;
+  }
+  static constexpr std::size_t kMaxJointSides = 12;
+  static constexpr std::size_t kMaxJointCycleSides = 6;
+  static constexpr std::size_t kMaxJointCycles = 400;
+
   bool try_locate_transponder(int t) {
     const std::vector<Anchor> anchors = position_anchors(t);
     TransponderFix fix;
@@ -1385,6 +1565,9 @@ class Grower {
         // Stalled: the sides held back for want of anchored votes settle on
         // the votes they have, and the growth goes on from them.
         if (settle_sides_by_votes(/*need_anchored=*/false) > 0) {
+          continue;
+        }
+        if (settle_sides_jointly() > 0) {
           continue;
         }
         break;
