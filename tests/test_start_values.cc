@@ -45,6 +45,24 @@ struct PortRoute {
   std::vector<char> allowed = std::vector<char>(static_cast<std::size_t>(problem.num_obs()), 1);
 };
 
+std::map<long long, Vec2> by_key(const std::vector<TruePosition>& truth) {
+  std::map<long long, Vec2> points;
+  for (const TruePosition& t : truth) {
+    points[t.key] = Vec2(t.x_m, t.y_m);
+  }
+  return points;
+}
+
+// The largest distance of a start value from the simulated truth.
+double worst_start_error(const Simulation& simulation, const Problem& problem, const State& state) {
+  const std::map<long long, Vec2> truth = by_key(simulation.truth);
+  double worst = 0.0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    worst = std::max(worst, (state.transponder[t] - truth.at(problem.transponder_ids[t])).norm());
+  }
+  return worst;
+}
+
 TEST(StartValueGrowth, ThePortGrowsByWindowsAndEveryTransponderIsNearTheTruth) {
   const PortRoute route;
   const Simulation& simulation = route.simulation;
@@ -59,14 +77,7 @@ TEST(StartValueGrowth, ThePortGrowsByWindowsAndEveryTransponderIsNearTheTruth) {
   EXPECT_GT(start.whole_growth_refinements, 0) << "the early rounds refine everything";
   EXPECT_EQ(start.transponders_located, problem.num_transponders());
   EXPECT_LT(start.alignment.rms_m, 0.1);
-  std::map<long long, Vec2> truth;
-  for (const TruePosition& t : simulation.truth) {
-    truth[t.key] = Vec2(t.x_m, t.y_m);
-  }
-  double worst = 0.0;
-  for (int t = 0; t < problem.num_transponders(); ++t) {
-    worst = std::max(worst, (state.transponder[t] - truth.at(problem.transponder_ids[t])).norm());
-  }
+  const double worst = worst_start_error(simulation, problem, state);
   EXPECT_LT(worst, 0.1) << "worst start-value error of a transponder";
   RecordProperty("worst_error_m", std::to_string(worst));
   std::printf(
@@ -143,14 +154,7 @@ TEST_P(FirstAttemptStart, PlacesEveryTransponderNearTheTruth) {
   const StartResult start = compute_start_values(problem, allowed, options, &state);
   ASSERT_TRUE(start.ok) << start.message;
   ASSERT_EQ(start.transponders_located, problem.num_transponders());
-  std::map<long long, Vec2> truth;
-  for (const TruePosition& t : simulation.truth) {
-    truth[t.key] = Vec2(t.x_m, t.y_m);
-  }
-  double worst = 0.0;
-  for (int t = 0; t < problem.num_transponders(); ++t) {
-    worst = std::max(worst, (state.transponder[t] - truth.at(problem.transponder_ids[t])).norm());
-  }
+  const double worst = worst_start_error(simulation, problem, state);
   EXPECT_LT(worst, 1.0) << "worst start-value error of a transponder, loop seed " << GetParam();
 }
 
@@ -164,14 +168,6 @@ TEST(StartCycleStride, ThinsOnlyDrivesLongerThanTwiceTheTarget) {
   // 33 cycles per transponder: the terminal keeps 71 429 of its 10^6.
   EXPECT_EQ(start_cycle_stride(1000000, 2072, 20000), 14) << "the terminal";
   EXPECT_EQ(start_cycle_stride(1000000, 2072, 0), 1) << "0: never thin";
-}
-
-std::map<long long, Vec2> by_key(const std::vector<TruePosition>& truth) {
-  std::map<long long, Vec2> points;
-  for (const TruePosition& t : truth) {
-    points[t.key] = Vec2(t.x_m, t.y_m);
-  }
-  return points;
 }
 
 Simulation hall_seed_one() {

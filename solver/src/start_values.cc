@@ -1022,6 +1022,12 @@ class Grower {
     Anchor mirrored;    // its mirror image about the line it was seen from
   };
 
+  // Observation o's transponder where it stands, as an anchor for o's cycle.
+  Anchor transponder_anchor(int o) const {
+    const int t = problem_.obs[o].transponder;
+    return Anchor{state_.transponder[t], problem_.obs[o].range_m, problem_.height_difference[t]};
+  }
+
   std::vector<Anchor> transponder_anchors(int k, const Vec2* near,
                                           std::vector<Undecided>* undecided = nullptr) const {
     std::vector<Anchor> anchors;
@@ -1030,8 +1036,7 @@ class Grower {
       if (state_.transponder_active[t] == 0) {
         continue;
       }
-      const Anchor anchor{state_.transponder[t], problem_.obs[o].range_m,
-                          problem_.height_difference[t]};
+      const Anchor anchor = transponder_anchor(o);
       if (side_uncertain_[t] != 0) {
         if (near == nullptr) {
           continue;
@@ -1321,8 +1326,7 @@ class Grower {
         if (state_.transponder_active[t] == 0) {
           continue;
         }
-        const Anchor anchor{state_.transponder[t], problem_.obs[o].range_m,
-                            problem_.height_difference[t]};
+        const Anchor anchor = transponder_anchor(o);
         if (side_uncertain_[t] == 0) {
           decided.push_back(anchor);
         } else if (slot[static_cast<std::size_t>(t)] >= 0 && seen.size() < kMaxJointCycleSides) {
