@@ -1229,21 +1229,26 @@ class Grower {
       if (need_anchored && anchored < kMinAnchoredVoteShare * needed) {
         continue;
       }
-      if (for_mirror > against) {
-        state_.transponder[t] = mirror(side_line_[t], state_.transponder[t]);
-      }
-      const std::vector<Anchor> anchors = position_anchors(t);
-      const PointFit fit = fit_point(anchors, state_.transponder[t], loss_);
-      if (fit.point.allFinite()) {
-        state_.transponder[t] = fit.point;
-      }
-      side_uncertain_[t] = 0;
-      transponders_moved();
-      votes_mirrored_[t] = votes_as_located_[t] = 0.0;
-      anchored_votes_mirrored_[t] = anchored_votes_as_located_[t] = 0.0;
+      settle_side(t, for_mirror > against);
       ++settled;
     }
     return settled;
+  }
+
+  // Settles undecided transponder t on its mirror image about the line it
+  // was seen from, or where it is, and fits it there to its positions.
+  void settle_side(int t, bool mirrored) {
+    if (mirrored) {
+      state_.transponder[t] = mirror(side_line_[t], state_.transponder[t]);
+    }
+    const PointFit fit = fit_point(position_anchors(t), state_.transponder[t], loss_);
+    if (fit.point.allFinite()) {
+      state_.transponder[t] = fit.point;
+    }
+    side_uncertain_[t] = 0;
+    transponders_moved();
+    votes_mirrored_[t] = votes_as_located_[t] = 0.0;
+    anchored_votes_mirrored_[t] = anchored_votes_as_located_[t] = 0.0;
   }
 
   // Settles the sides of undecided transponders together, from the cycles no
@@ -1403,21 +1408,8 @@ class Grower {
       if (other - total[best] < needed) {
         continue;
       }
-      const int t = members[m];
-      if ((best >> m & 1U) != 0) {
-        state_.transponder[t] = mirror(side_line_[t], state_.transponder[t]);
-      }
-      const PointFit fit = fit_point(position_anchors(t), state_.transponder[t], loss_);
-      if (fit.point.allFinite()) {
-        state_.transponder[t] = fit.point;
-      }
-      side_uncertain_[t] = 0;
-      votes_mirrored_[t] = votes_as_located_[t] = 0.0;
-      anchored_votes_mirrored_[t] = anchored_votes_as_located_[t] = 0.0;
+      settle_side(members[m], (best >> m & 1U) != 0);
       ++settled;
-    }
-    if (settled > 0) {
-      transponders_moved();
     }
     return settled;
   }
