@@ -1203,7 +1203,7 @@ class Grower {
   // Settles undecided sides once the votes of the positions off their line agree.
   int settle_sides_by_votes(bool need_anchored) {
     int settled = 0;
-    const double needed = 20.0 * decisive_cost();
+    const double needed = settling_cost();
     for (int t = 0; t < problem_.num_transponders(); ++t) {
       if (side_uncertain_[t] == 0) {
         continue;
@@ -1396,7 +1396,7 @@ class Grower {
     if (2 * fitting[best] < static_cast<int>(table.size())) {
       return 0;
     }
-    const double needed = 20.0 * decisive_cost();
+    const double needed = settling_cost();
     int settled = 0;
     for (std::size_t m = 0; m < members.size(); ++m) {
       double other = std::numeric_limits<double>::infinity();
@@ -1449,6 +1449,8 @@ class Grower {
   }
 
   double decisive_cost() const { return 12.5 * loss_.scale * loss_.scale; }
+  // The evidence that settles an undecided side, by votes or jointly.
+  double settling_cost() const { return 20.0 * decisive_cost(); }
 
   // Transponders whose side was undecided get re-tested once they are seen from more places.
   void recheck_sides() {
