@@ -494,5 +494,73 @@ TEST(KeyCounter, CountsEveryKeyAsAMapWould) {
   EXPECT_EQ(counted, expected);
 }
 
+// A start grown on ranges 0.3 % long is 0.3 % too large. Where the site
+// estimates a range scale and gives five known values, the alignment is a
+// similarity: the start comes back onto the known coordinates whole, where
+// the best rigid motion misfits them (the loop with every effect: 0.48 m,
+// refused as a wrong start). Four values leave nothing over for a scale, and
+// a scale beyond what any unit has is not taken.
+State scaled_and_turned(const State& truth, double scale) {
+  State moved = truth;
+  const double c = std::cos(0.7);
+  const double s = std::sin(0.7);
+  auto move = [&](Vec2* v) {
+    *v = scale * Vec2(c * v->x() - s * v->y(), s * v->x() + c * v->y()) + Vec2(-40.0, 25.0);
+  };
+  for (Vec2& t : moved.transponder) {
+    move(&t);
+  }
+  for (Vec2& b : moved.position) {
+    move(&b);
+  }
+  return moved;
+}
+
+TEST(AlignToKnownCoordinates, AScaledStartIsAlignedByASimilarityWhereTheSiteEstimatesAScale) {
+  SimulationOptions options;
+  options.kind = SiteKind::kSeed;
+  options.seed = 1;
+  ASSERT_TRUE(apply_effects("real", &options));
+  Simulation simulation = simulate(options);
+  const Problem problem = build_problem(simulation.drive, simulation.site);
+  const State truth = testing::true_state(problem, simulation);
+
+  State similar = scaled_and_turned(truth, 1.003);
+  const Alignment alignment = align_to_known_coordinates(problem, &similar, true);
+  EXPECT_TRUE(alignment.scaled);
+  EXPECT_NEAR(alignment.scale, 1.0 / 1.003, 1e-9);
+  EXPECT_LT(alignment.rms_m, 1e-6);
+  EXPECT_GT(alignment.other_mirror_rms_m, 1.0);
+  double worst = 0.0;
+  for (int t = 0; t < problem.num_transponders(); ++t) {
+    worst = std::max(worst, (similar.transponder[t] - truth.transponder[t]).norm());
+  }
+  EXPECT_LT(worst, 1e-6);
+
+  State rigid = scaled_and_turned(truth, 1.003);
+  const Alignment rigid_alignment = align_to_known_coordinates(problem, &rigid, false);
+  EXPECT_FALSE(rigid_alignment.scaled);
+  EXPECT_GT(rigid_alignment.rms_m, 0.05);
+
+  State too_far = scaled_and_turned(truth, 1.05);
+  const Alignment clamped = align_to_known_coordinates(problem, &too_far, true);
+  EXPECT_NEAR(clamped.scale, 1.0 - kMaxStartRangeScaleError, 1e-12);
+  EXPECT_GT(clamped.rms_m, 1.0);
+
+  // Four known values: the x of the last fully known transponder taken away.
+  for (auto it = simulation.site.transponders.rbegin(); it != simulation.site.transponders.rend();
+       ++it) {
+    if (it->x_m && it->y_m) {
+      it->x_m.reset();
+      break;
+    }
+  }
+  const Problem four = build_problem(simulation.drive, simulation.site);
+  State four_start = scaled_and_turned(testing::true_state(four, simulation), 1.003);
+  const Alignment four_alignment = align_to_known_coordinates(four, &four_start, true);
+  EXPECT_FALSE(four_alignment.scaled);
+  EXPECT_DOUBLE_EQ(four_alignment.scale, 1.0);
+}
+
 }  // namespace
 }  // namespace lprcal::internal

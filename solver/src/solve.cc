@@ -387,6 +387,7 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
   start_options.range_sigma_m = sigma;
   start_options.threads = options.threads;
   start_options.attempt = attempt;
+  start_options.fit_scale = site.range_scale;
   internal::StartResult start;
   if (warm_start != nullptr) {
     // A converged reconstruction of an earlier pass, already in the frame of
@@ -436,8 +437,9 @@ Attempt run_attempt(const Problem& problem, const Site& site, const SolveOptions
     char detail[200];
     std::snprintf(detail, sizeof detail,
                   "the start values do not fit the known coordinates (rms misfit %.3f m after the "
-                  "best rigid motion): the drive could not be reconstructed reliably",
-                  checked.alignment.rms_m);
+                  "best %s): the drive could not be reconstructed reliably",
+                  checked.alignment.rms_m,
+                  checked.alignment.scaled ? "similarity" : "rigid motion");
     checked.ok = false;
     checked.message = detail;
   }

@@ -1863,7 +1863,7 @@ int relocate_mostly_rejected_positions(const Problem& problem, std::vector<char>
   return std::accumulate(moved_by.begin(), moved_by.end(), 0);
 }
 
-Alignment align_to_known_coordinates(const Problem& problem, State* state) {
+Alignment align_to_known_coordinates(const Problem& problem, State* state, bool fit_scale) {
   struct Known {
     Vec2 point;
     int axis;
@@ -1895,22 +1895,47 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state) {
     alignment.rms_m = alignment.other_mirror_rms_m = std::numeric_limits<double>::infinity();
     return alignment;
   }
-  // For a given rotation (and mirror), the best translation is the mean misfit per axis.
+  // A scale needs a known value beyond the four that fix a similarity, or
+  // every start would fit (and its mirror image alike).
+  const bool scaled = fit_scale && known.size() > 4;
+  double fitted_scale = 1.0;
+  // For a given rotation (and mirror), the best translation is the mean misfit
+  // per axis; with a scale, the scale is the least-squares slope of the known
+  // values over the rotated start's, about those means, within the plausible
+  // range.
   auto misfit = [&](double angle, bool mirrored, Vec2* translation) {
     const double c = std::cos(angle);
     const double s = std::sin(angle);
-    Vec2 sum = Vec2::Zero();
+    Vec2 value_mean = Vec2::Zero();
+    Vec2 moved_mean = Vec2::Zero();
     std::vector<Vec2> moved;
     for (const Known& k : known) {
       const Vec2 p(k.point.x(), mirrored ? -k.point.y() : k.point.y());
       const Vec2 q(c * p.x() - s * p.y(), s * p.x() + c * p.y());
       moved.push_back(q);
-      sum(k.axis) += k.value - q(k.axis);
+      value_mean(k.axis) += k.value / axis_count[k.axis];
+      moved_mean(k.axis) += q(k.axis) / axis_count[k.axis];
     }
-    *translation = Vec2(sum.x() / axis_count[0], sum.y() / axis_count[1]);
+    fitted_scale = 1.0;
+    if (scaled) {
+      double covariance = 0.0;
+      double variance = 0.0;
+      for (std::size_t i = 0; i < known.size(); ++i) {
+        const int a = known[i].axis;
+        const double dq = moved[i](a) - moved_mean(a);
+        covariance += dq * (known[i].value - value_mean(a));
+        variance += dq * dq;
+      }
+      if (variance > 0.0) {
+        fitted_scale = std::clamp(covariance / variance, 1.0 - kMaxStartRangeScaleError,
+                                  1.0 + kMaxStartRangeScaleError);
+      }
+    }
+    *translation = value_mean - fitted_scale * moved_mean;
     double cost = 0.0;
     for (std::size_t i = 0; i < known.size(); ++i) {
-      const double r = known[i].value - moved[i](known[i].axis) - (*translation)(known[i].axis);
+      const int a = known[i].axis;
+      const double r = known[i].value - fitted_scale * moved[i](a) - (*translation)(a);
       cost += r * r;
     }
     return cost;
@@ -1959,9 +1984,10 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state) {
   misfit(best_angle, best_mirrored, &translation);
   const double c = std::cos(best_angle);
   const double s = std::sin(best_angle);
+  const double scale = fitted_scale;
   auto transform = [&](Vec2* v) {
     const Vec2 p(v->x(), best_mirrored ? -v->y() : v->y());
-    *v = Vec2(c * p.x() - s * p.y(), s * p.x() + c * p.y()) + translation;
+    *v = scale * Vec2(c * p.x() - s * p.y(), s * p.x() + c * p.y()) + translation;
   };
   for (Vec2& t : state->transponder) {
     transform(&t);
@@ -1971,6 +1997,8 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state) {
   }
   alignment.rms_m = std::sqrt(best_cost / static_cast<double>(known.size()));
   alignment.other_mirror_rms_m = std::sqrt(other_cost / static_cast<double>(known.size()));
+  alignment.scaled = scaled;
+  alignment.scale = scale;
   return alignment;
 }
 
@@ -2159,7 +2187,7 @@ StartResult start_and_align(const Problem& problem, const std::vector<char>& obs
     return result;
   }
   const State unaligned = *state;
-  result.alignment = align_to_known_coordinates(problem, state);
+  result.alignment = align_to_known_coordinates(problem, state, options.fit_scale);
   // Each choice of sides of the undecided known transponders, aligned in
   // turn; the one the known coordinates fit best is kept.
   constexpr std::size_t kMaxUndecidedKnown = 4;
@@ -2172,7 +2200,7 @@ StartResult start_and_align(const Problem& problem, const std::vector<char>& obs
         trial.transponder[t] = point;
       }
     }
-    const Alignment alignment = align_to_known_coordinates(problem, &trial);
+    const Alignment alignment = align_to_known_coordinates(problem, &trial, options.fit_scale);
     if (alignment.rms_m < result.alignment.rms_m) {
       result.alignment = alignment;
       *state = std::move(trial);

@@ -29,6 +29,10 @@ struct StartOptions {
   // start's growth costs about the located drive times its rounds, the
   // placement one fit per cycle. 0: never thin.
   int max_start_cycles = 20000;
+  // The site estimates a range scale: the start, grown on ranges that carry
+  // it, is aligned to the known coordinates by a similarity where they
+  // overdetermine one (five values or more), not by a rigid motion.
+  bool fit_scale = false;
 };
 
 // Cycles per transponder a thinned start keeps at least. On the container
@@ -63,14 +67,23 @@ int relocate_mostly_rejected_positions(const Problem& problem, std::vector<char>
                                        double share, double loss_scale_m, State* state,
                                        int threads = 1);
 
-// Rigid motion, optionally mirrored, that best maps `state` onto the known
+// Rigid motion (or similarity, with `fit_scale` and five known values or
+// more), optionally mirrored, that best maps `state` onto the known
 // coordinates; applied to the state. Reports the rms misfit of the known
 // values, and that of the best motion with the other handedness: if both fit,
 // the known coordinates do not decide the mirror image.
 struct Alignment {
   double rms_m = 0.0;
   double other_mirror_rms_m = 0.0;
+  // Whether a similarity aligned it (StartOptions::fit_scale), and its scale.
+  bool scaled = false;
+  double scale = 1.0;
 };
+
+// How far from 1 the similarity of a start with a range scale may scale it:
+// ten times what an antenna delay line or a clock's drift gives (a few
+// 1e-4), and far below what a misplaced cluster needs to look right.
+constexpr double kMaxStartRangeScaleError = 0.01;
 struct StartResult {
   bool ok = false;
   std::string message;
@@ -125,6 +138,6 @@ int locate_transponders_from_positions(const Problem& problem, const std::vector
 int flip_mirrored_transponders(const Problem& problem, const std::vector<char>& obs_allowed,
                                double loss_scale_m, State* state, int threads = 1);
 
-Alignment align_to_known_coordinates(const Problem& problem, State* state);
+Alignment align_to_known_coordinates(const Problem& problem, State* state, bool fit_scale = false);
 
 }  // namespace lprcal::internal
