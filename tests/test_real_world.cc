@@ -93,37 +93,35 @@ std::string case_name(const ::testing::TestParamInfo<Case>& info) {
 // The cases that meet issue 3's bound. The others do not yet, and are
 // registered disabled rather than held to a looser bound: their measured
 // figures are in docs/solver.md ("Real-world ranges"). Run them with
-// --gtest_also_run_disabled_tests.
+// --gtest_also_run_disabled_tests. The simulated sites give five known values
+// where they simulate a range scale (docs/simulator.md), so the ranges check
+// the known coordinates and the bound is that of a site whose scale they fix
+// with one value to spare.
 INSTANTIATE_TEST_SUITE_P(Hall, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kHall),
-                                            ::testing::Values(1, 4, 5)),
+                                            ::testing::Values(2, 3, 4, 5)),
                          case_name);
 // Seed 2 since a warm start places the cycles its reconstruction left out and
 // polled ranges move along a reconstruction refused for its unexplained
-// cycles (solve.cc; before, refused at 3 %).
+// cycles (solve.cc; before, refused at 3 %). Seed 5: 80 of the 191 ranges of
+// transponder 18 are two reflection bursts over its closest pass; with a
+// symmetric loss in the screening the cycles there settled where the
+// reflections fit and the scale went to a wrong minimum (0.9934, refused by
+// the residuals' structure); with the one-sided loss (solve.cc) it converges.
 INSTANTIATE_TEST_SUITE_P(Seed, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kSeed),
-                                            ::testing::Values(1, 2, 3, 4)),
-                         case_name);
-// hall 2, 3: 1.32x and 1.82x the bound (hall 3 max 4.0 cm), where the
-// clean-range oracle itself is 1.28x and 1.71x (CleanRangeOracleTest holds
-// the solve to it); seed 5: 0.56x, max 3.17 cm where the oracle's is 3.30 cm
-// (RealWorldSeedFive below).
-INSTANTIATE_TEST_SUITE_P(DISABLED_HallSeedShort, RealWorldTest,
-                         ::testing::Values(Case{SiteKind::kHall, 2}, Case{SiteKind::kHall, 3},
-                                           Case{SiteKind::kSeed, 5}),
+                                            ::testing::Values(1, 2, 3, 4, 5)),
                          case_name);
 INSTANTIATE_TEST_SUITE_P(Loop, RealWorldTest,
                          ::testing::Combine(::testing::Values(SiteKind::kLoop),
-                                            ::testing::Values(4)),
+                                            ::testing::Values(2, 3, 4)),
                          case_name);
-// loop 1: 1.04x the bound, max 3.05 cm (the oracle's max 3.54 cm); loop 2:
-// 1.38x, max 4.26 cm (the oracle 1.21x, 3.57 cm); loop 3: 2.06x, the oracle
-// 1.95x; loop 5: 1.03x, max 3.25 cm (the oracle 0.99x, 3.09 cm;
-// docs/solver.md).
-INSTANTIATE_TEST_SUITE_P(DISABLED_Loop, RealWorldTest,
-                         ::testing::Combine(::testing::Values(SiteKind::kLoop),
-                                            ::testing::Values(1, 2, 3, 5)),
+// hall 1: 1.42x the bound, where the clean-range oracle itself is 1.42x; loop
+// 1: 1.47x (the oracle 1.35x); loop 5: 1.37x (the oracle 1.56x). Every max is
+// under 3 cm. CleanRangeOracleTest holds these to the oracle.
+INSTANTIATE_TEST_SUITE_P(DISABLED_OutOfReach, RealWorldTest,
+                         ::testing::Values(Case{SiteKind::kHall, 1}, Case{SiteKind::kLoop, 1},
+                                           Case{SiteKind::kLoop, 5}),
                          case_name);
 
 // The start values on the loops the issue's bound is out of reach on (the
@@ -157,69 +155,43 @@ TEST_P(RealWorldLoopStartTest, ConvergesWithEveryTransponderOkWithinTheTolerance
 
 INSTANTIATE_TEST_SUITE_P(Loop, RealWorldLoopStartTest, ::testing::Values(1, 2, 5));
 
-// Seed site seed 5 with every effect: 80 of the 191 ranges of transponder 18,
-// whose known y is the one value that fixes the scale, are two reflection
-// bursts over its closest pass. With a symmetric loss in the screening the
-// cycles there settled where the reflections fit, the residual test kept
-// them and the scale went to a wrong minimum (0.9934, refused by the
-// residuals' structure); with the one-sided loss (solve.cc) it converges.
-// The issue's 3 cm is out of reach on this draw: the clean-range oracle's
-// max is 3.30 cm.
-TEST(RealWorldSeedFive, AReflectedKnownTransponderNoLongerBendsTheScale) {
+// What the multipath filtering must earn, measured where the bound cannot
+// be: on hall seed 1 and loop seeds 1 and 5 even the joint least-squares
+// estimate on exactly the clean ranges, from the truth, is 1.35-1.56x the
+// bound, so issue 3's 1.3x is out of any estimator's reach on these noise
+// draws. The solve from no start values, through multipath, gross errors,
+// polling and the calibration, comes within 10 % of that estimate, and within
+// the issue's 3 cm.
+class CleanRangeOracleTest : public ::testing::TestWithParam<Case> {};
+
+TEST_P(CleanRangeOracleTest, TheSolveIsWithinTenPercentOfTheCleanRangeEstimate) {
   SimulationOptions options;
-  options.kind = SiteKind::kSeed;
-  options.seed = 5;
+  options.kind = std::get<0>(GetParam());
+  options.seed = static_cast<std::uint64_t>(std::get<1>(GetParam()));
   ASSERT_TRUE(apply_effects("real", &options));
   const Simulation simulation = simulate(options);
   const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
   ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence) << survey.summary.one_line();
   EXPECT_EQ(testing::rows_neither_ok_nor_known(survey), "");
   const testing::SurveyErrors errors = testing::survey_errors(survey, simulation);
-  const testing::CramerRaoBound bound = testing::cramer_rao_bound_calibrated(options);
-  const testing::SurveyErrors oracle = testing::clean_range_oracle(options);
-  EXPECT_EQ(errors.missing, 0);
-  EXPECT_LE(errors.rms_m, 1.3 * bound.rms_m)
-      << "rms " << errors.rms_m << " m, Cramer-Rao bound " << bound.rms_m << " m";
-  EXPECT_LE(errors.max_m, 1.1 * oracle.max_m)
-      << "max " << errors.max_m << " m, clean-range estimate " << oracle.max_m << " m";
-  const RangeCalibrationResult* scale = find_result(survey, "range scale");
-  ASSERT_NE(scale, nullptr);
-  EXPECT_LE(std::abs(scale->value - 1.002), 3.0 * scale->sigma)
-      << "scale " << scale->value << " +- " << scale->sigma;
-}
-
-// What the multipath filtering must earn, measured where the bound cannot
-// be: on hall seeds 2 and 3 even the joint least-squares estimate on exactly
-// the clean ranges, from the truth, is 1.28x and 1.71x the bound (hall 3:
-// 3.75 cm max), so issue 3's 1.3x is out of any estimator's reach on these
-// noise draws. The solve from no start values, through multipath, gross
-// errors, polling and the calibration, comes within 10 % of that estimate
-// (before the one-sided reflection test hall 2 was 15 % above it).
-class CleanRangeOracleTest : public ::testing::TestWithParam<int> {};
-
-TEST_P(CleanRangeOracleTest, TheSolveIsWithinTenPercentOfTheCleanRangeEstimate) {
-  SimulationOptions options;
-  options.kind = SiteKind::kHall;
-  options.seed = static_cast<std::uint64_t>(GetParam());
-  ASSERT_TRUE(apply_effects("real", &options));
-  const Simulation simulation = simulate(options);
-  const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
-  ASSERT_EQ(survey.summary.termination, TerminationType::kConvergence) << survey.summary.one_line();
-  const testing::SurveyErrors errors = testing::survey_errors(survey, simulation);
   const testing::SurveyErrors oracle = testing::clean_range_oracle(options);
   ASSERT_GT(oracle.compared, 0);
   EXPECT_EQ(errors.missing, 0);
   EXPECT_LE(errors.rms_m, 1.1 * oracle.rms_m)
       << "rms " << errors.rms_m << " m, clean-range estimate " << oracle.rms_m << " m";
-  EXPECT_LE(errors.max_m, 1.1 * oracle.max_m)
-      << "max " << errors.max_m << " m, clean-range estimate " << oracle.max_m << " m";
+  EXPECT_LE(errors.max_m, 0.03) << "max " << errors.max_m << " m, clean-range estimate "
+                                << oracle.max_m << " m";
   std::printf(
-      "[figures] hall seed %d: solve rms %.4f m max %.4f m; clean-range estimate rms "
+      "[figures] %s seed %d: solve rms %.4f m max %.4f m; clean-range estimate rms "
       "%.4f m max %.4f m\n",
-      GetParam(), errors.rms_m, errors.max_m, oracle.rms_m, oracle.max_m);
+      to_string(options.kind), std::get<1>(GetParam()), errors.rms_m, errors.max_m, oracle.rms_m,
+      oracle.max_m);
 }
 
-INSTANTIATE_TEST_SUITE_P(Hall, CleanRangeOracleTest, ::testing::Values(2, 3));
+INSTANTIATE_TEST_SUITE_P(OutOfTheBoundsReach, CleanRangeOracleTest,
+                         ::testing::Values(Case{SiteKind::kHall, 1}, Case{SiteKind::kLoop, 1},
+                                           Case{SiteKind::kLoop, 5}),
+                         case_name);
 
 }  // namespace
 }  // namespace lprcal
@@ -436,6 +408,36 @@ TEST(WrongKnownCoordinate, OneMetreOffIsNamed) {
   }
 }
 
+// With the range scale estimated and four known values a wrong one was
+// absorbed into the scale (seed 5 with 18's y 1 m low: scale 0.9804, 14
+// transponders ok up to 5.3 m off). With the fifth value the simulator now
+// gives, the ranges check them, and a known x 1 m off is named.
+TEST(WrongKnownCoordinate, OneMetreOffIsNamedWhereTheRangeScaleIsEstimated) {
+  SimulationOptions options;
+  options.kind = SiteKind::kSeed;
+  options.seed = 5;
+  ASSERT_TRUE(apply_effects("real", &options));
+  Simulation right = simulate(options);
+  ASSERT_TRUE(right.site.range_scale);
+  ASSERT_TRUE(solve(right.drive, right.site, SolveOptions{}).summary.usable());
+  Simulation simulation = simulate(options);
+  const TransponderSpec* moved = testing::move_known_x(&simulation, 1.0, 30);
+  ASSERT_NE(moved, nullptr);
+  try {
+    const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
+    FAIL() << "a 1 m wrong known coordinate was absorbed: " << survey.summary.one_line();
+  } catch (const InputError& e) {
+    std::printf("[message] %s\n", e.what());
+    EXPECT_EQ(e.file(), "site.toml");
+    EXPECT_EQ(e.line(), 30);
+    const std::string what = e.what();
+    EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
+    EXPECT_NE(what.find("transponder " + std::to_string(moved->id) + ": the ranges put x"),
+              std::string::npos)
+        << what;
+  }
+}
+
 // Each freed known coordinate is first refined for a few iterations only; a
 // coordinate only a little beyond the limit (0.45 m against 0.3 m here) must
 // still be refined on and named, with its converged figure.
@@ -458,12 +460,12 @@ TEST(WrongKnownCoordinate, JustBeyondTheLimitIsNamed) {
   }
 }
 
-// With the range scale estimated the seed site's four known values fix the
-// frame and the scale and nothing is left to check them with: a wrong one
-// would scale the survey unseen (seed 5 with 18's y 1 m low converged so,
-// 14 transponders ok up to 5.3 m off). The summary says so. One more known
-// value, from the truth, gives the ranges something to check them with, and
-// the note goes.
+// With the range scale estimated, four known values fix the frame and the
+// scale and nothing is left to check them with: a wrong one would scale the
+// survey unseen (seed 5 with 18's y 1 m low converged so, 14 transponders ok
+// up to 5.3 m off). The summary says so. The simulator therefore gives a
+// fifth value where it simulates a scale; with it the ranges check them and
+// the note goes, and with one of them taken away it is back.
 TEST(UncheckedKnownCoordinates, AScaleFixedByTheKnownValuesAloneIsSaid) {
   SimulationOptions options;
   options.kind = SiteKind::kSeed;
@@ -471,36 +473,33 @@ TEST(UncheckedKnownCoordinates, AScaleFixedByTheKnownValuesAloneIsSaid) {
   ASSERT_TRUE(apply_effects("real", &options));
   Simulation simulation = simulate(options);
   ASSERT_TRUE(simulation.site.range_scale);
+  int known_values = 0;
+  TransponderSpec* fully_known = nullptr;
+  for (TransponderSpec& spec : simulation.site.transponders) {
+    known_values += (spec.x_m ? 1 : 0) + (spec.y_m ? 1 : 0);
+    if (spec.x_m && spec.y_m) {
+      fully_known = &spec;  // the last one by id
+    }
+  }
+  ASSERT_EQ(known_values, 5);
+  ASSERT_NE(fully_known, nullptr);
+  const Survey checked = solve(simulation.drive, simulation.site, SolveOptions{});
+  std::printf("[five known values] %s\n", checked.summary.one_line().c_str());
+  ASSERT_EQ(checked.summary.termination, TerminationType::kConvergence)
+      << checked.summary.one_line();
+  EXPECT_EQ(checked.summary.calibration.find("not checked"), std::string::npos)
+      << checked.summary.calibration;
+
+  fully_known->x_m.reset();
   const Survey bare = solve(simulation.drive, simulation.site, SolveOptions{});
-  std::printf("[four known values] %s\n", bare.summary.one_line().c_str());
+  std::printf("[four known values, %d's x taken away] %s\n", fully_known->id,
+              bare.summary.one_line().c_str());
   ASSERT_EQ(bare.summary.termination, TerminationType::kConvergence) << bare.summary.one_line();
   EXPECT_NE(bare.summary.calibration.find("known coordinates not checked: the range scale needs "
                                           "the known"),
             std::string::npos)
       << bare.summary.calibration;
   EXPECT_NE(bare.summary.one_line().find("known coordinates not checked"), std::string::npos);
-
-  // A fifth known value: the y of a transponder without one, as surveyed.
-  TransponderSpec* extra = nullptr;
-  for (const TruePosition& t : simulation.truth) {
-    const int id = static_cast<int>(t.key);
-    if (simulation.site.find(id) == nullptr) {
-      TransponderSpec spec;
-      spec.id = id;
-      spec.y_m = t.y_m;
-      simulation.site.transponders.push_back(spec);
-      extra = &simulation.site.transponders.back();
-      break;
-    }
-  }
-  ASSERT_NE(extra, nullptr);
-  const Survey checked = solve(simulation.drive, simulation.site, SolveOptions{});
-  std::printf("[five known values, %d's y added] %s\n", extra->id,
-              checked.summary.one_line().c_str());
-  ASSERT_EQ(checked.summary.termination, TerminationType::kConvergence)
-      << checked.summary.one_line();
-  EXPECT_EQ(checked.summary.calibration.find("not checked"), std::string::npos)
-      << checked.summary.calibration;
 }
 
 }  // namespace

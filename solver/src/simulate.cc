@@ -866,12 +866,18 @@ Simulation simulate(const SimulationOptions& options) {
     site.range_offset = RangeOffsetModel::kGlobal;
   }
   site.range_scale = options.range_scale != 1.0;
+  // With a range scale to estimate, four known values fix the frame and the
+  // scale and leave nothing to check them with: a wrong one would scale the
+  // whole survey unseen (docs/solver.md, "Range offset and scale"). C is then
+  // given fully, as a site engineer would survey one point more.
+  const bool third_fully = site.range_scale && !options.paper_known_coordinates;
   for (std::size_t i = 0; i < count; ++i) {
     const PlannedTransponder& t = layout.transponders[i];
     TransponderSpec spec;
     spec.id = ids[i];
     const bool second_by_x = !options.paper_known_coordinates;
-    if (i == known.full || (i == known.second && second_by_x)) {
+    if (i == known.full || (i == known.second && second_by_x) ||
+        (i == known.third && third_fully)) {
       spec.x_m = t.position.x;
     }
     if (i == known.full || (i == known.second && !second_by_x) || i == known.third) {
