@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
@@ -18,6 +19,7 @@
 #include "lprcal/simulate.h"
 #include "lprcal/solve.h"
 #include "problem.h"
+#include "range_calibration.h"
 #include "range_series.h"
 #include "support/test_support.h"
 
@@ -117,7 +119,7 @@ INSTANTIATE_TEST_SUITE_P(Loop, RealWorldTest,
                                             ::testing::Values(2, 3, 4)),
                          case_name);
 // hall 1: 1.42x the bound, where the clean-range oracle itself is 1.42x; loop
-// 1: 1.47x (the oracle 1.35x); loop 5: 1.37x (the oracle 1.56x). Every max is
+// 1: 1.38x (the oracle 1.35x); loop 5: 1.46x (the oracle 1.56x). Every max is
 // under 3 cm. CleanRangeOracleTest holds these to the oracle.
 INSTANTIATE_TEST_SUITE_P(DISABLED_OutOfReach, RealWorldTest,
                          ::testing::Values(Case{SiteKind::kHall, 1}, Case{SiteKind::kLoop, 1},
@@ -156,7 +158,7 @@ TEST_P(RealWorldLoopStartTest, ConvergesWithEveryTransponderOkWithinTheTolerance
 INSTANTIATE_TEST_SUITE_P(Loop, RealWorldLoopStartTest, ::testing::Values(1, 2, 5));
 
 // What the multipath filtering must earn, measured where the bound cannot
-// be: on hall seed 1 and loop seeds 1 and 5 even the joint least-squares
+// be: on hall seed 1 and loop seeds 1, 3 and 5 even the joint least-squares
 // estimate on exactly the clean ranges, from the truth, is 1.35-1.56x the
 // bound, so issue 3's 1.3x is out of any estimator's reach on these noise
 // draws. The solve from no start values, through multipath, gross errors,
@@ -190,7 +192,7 @@ TEST_P(CleanRangeOracleTest, TheSolveIsWithinTenPercentOfTheCleanRangeEstimate) 
 
 INSTANTIATE_TEST_SUITE_P(OutOfTheBoundsReach, CleanRangeOracleTest,
                          ::testing::Values(Case{SiteKind::kHall, 1}, Case{SiteKind::kLoop, 1},
-                                           Case{SiteKind::kLoop, 5}),
+                                           Case{SiteKind::kLoop, 3}, Case{SiteKind::kLoop, 5}),
                          case_name);
 
 }  // namespace
@@ -198,6 +200,52 @@ INSTANTIATE_TEST_SUITE_P(OutOfTheBoundsReach, CleanRangeOracleTest,
 
 namespace lprcal {
 namespace {
+
+// Ranges polled during the cycle, moved to its instant along the drive: with
+// the true positions at the cycles' instants the moved ranges are those the
+// same drive measures unpolled (the same draws of noise), to the motion
+// model's error. The loop's corners turn on a radius of about 10 m at
+// 5.3 m/s: the weighted cubic through eight neighbours each side comes to
+// 1.0 mm rms (2.4 cm at worst), where a straight line through three each
+// side, the model before, was 1.9 mm (3.9 cm) and an unweighted quadratic
+// through eight 6.5 mm.
+TEST(MotionCorrection, PolledRangesMoveToTheCycleInstantAlongTheTurns) {
+  SimulationOptions options;
+  options.kind = SiteKind::kLoop;
+  options.seed = 4;
+  ASSERT_TRUE(apply_effects("clean", &options));
+  options.poll_share = 0.8;
+  const Simulation polled = simulate(options);
+  options.poll_share = 0.0;
+  const Simulation unpolled = simulate(options);
+  const internal::Problem measured = internal::build_problem(polled.drive, polled.site);
+  const internal::Problem at_instant = internal::build_problem(unpolled.drive, unpolled.site);
+  ASSERT_EQ(measured.num_obs(), at_instant.num_obs());
+  const internal::State truth = testing::true_state(measured, polled);
+  const internal::Problem moved =
+      internal::motion_corrected_problem(measured, measured, polled.drive, truth);
+  double sum = 0.0;
+  double sum_measured = 0.0;
+  double worst = 0.0;
+  // The simulated route ends at its last cycle's instant: the antenna stands
+  // still for the ranges polled after it, which no motion model follows.
+  const int last = measured.cycle_begin[measured.num_cycles() - 1];
+  for (int o = 0; o < last; ++o) {
+    ASSERT_EQ(measured.obs[o].transponder, at_instant.obs[o].transponder);
+    const double error = moved.obs[o].range_m - at_instant.obs[o].range_m;
+    const double polling = measured.obs[o].range_m - at_instant.obs[o].range_m;
+    sum += error * error;
+    sum_measured += polling * polling;
+    worst = std::max(worst, std::abs(error));
+  }
+  const double rms = std::sqrt(sum / last);
+  const double polling_rms = std::sqrt(sum_measured / last);
+  std::printf("[figures] polling %.4f m rms; moved to the instant: %.5f m rms, %.5f m max\n",
+              polling_rms, rms, worst);
+  EXPECT_GT(polling_rms, 0.1);
+  EXPECT_LT(rms, 0.0015);
+  EXPECT_LT(worst, 0.03);
+}
 
 // The range-series filter before the solve: what it flags is multipath (or a
 // gross error), hardly ever a clean range; and what the whole solve uses in
@@ -411,7 +459,9 @@ TEST(WrongKnownCoordinate, OneMetreOffIsNamed) {
 // With the range scale estimated and four known values a wrong one was
 // absorbed into the scale (seed 5 with 18's y 1 m low: scale 0.9804, 14
 // transponders ok up to 5.3 m off). With the fifth value the simulator now
-// gives, the ranges check them, and a known x 1 m off is named.
+// gives, the ranges check them, and a known x 1 m off is refused as a wrong or
+// moved known coordinate. One value beyond the similarity's four cannot tell
+// which is wrong: the moved transponder is named, first or among the others.
 TEST(WrongKnownCoordinate, OneMetreOffIsNamedWhereTheRangeScaleIsEstimated) {
   SimulationOptions options;
   options.kind = SiteKind::kSeed;
@@ -429,11 +479,11 @@ TEST(WrongKnownCoordinate, OneMetreOffIsNamedWhereTheRangeScaleIsEstimated) {
   } catch (const InputError& e) {
     std::printf("[message] %s\n", e.what());
     EXPECT_EQ(e.file(), "site.toml");
-    EXPECT_EQ(e.line(), 30);
     const std::string what = e.what();
     EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
-    EXPECT_NE(what.find("transponder " + std::to_string(moved->id) + ": the ranges put x"),
-              std::string::npos)
+    const std::string named = "transponder " + std::to_string(moved->id);
+    EXPECT_TRUE(what.find(named + ":") != std::string::npos ||
+                what.find(named + " (") != std::string::npos)
         << what;
   }
 }

@@ -8,6 +8,7 @@
 #include <limits>
 #include <string>
 #include <utility>
+#include <vector>
 
 namespace lprcal::internal {
 
@@ -20,6 +21,127 @@ Problem corrected_problem(const Problem& raw, const RangeCalibration& calibratio
   return problem;
 }
 
+namespace {
+
+// The antenna's motion about cycle k: velocity, acceleration and jerk of a
+// cubic in time through k and the located cycles within kWindow seconds (up
+// to kSide each side), by tricube-weighted least squares; a position far off
+// the curve (a cycle placed where its reflections fit) is left out and the
+// curve fitted again. A straight line through three neighbours each side, the
+// model before, misses the turns: on loop seed 4 with every effect the survey
+// came out at 8.7 mm rms where the same drive with its ranges moved along the
+// true motion gives 6.4 mm (docs/solver.md, "Ranges polled during the cycle").
+struct LocalMotion {
+  bool fitted = false;
+  Vec2 velocity = Vec2::Zero();
+  Vec2 acceleration = Vec2::Zero();
+  Vec2 jerk = Vec2::Zero();
+};
+
+LocalMotion fit_local_motion(const Problem& problem, const State& state, int k) {
+  constexpr int kDegree = 3;
+  constexpr int kSide = 8;           // located neighbours each side
+  constexpr double kWindow = 2.0;    // seconds each side
+  constexpr double kMinLimit = 0.1;  // metres: the rejection never cuts into the noise
+  constexpr int kRounds = 4;
+  constexpr int kMinPoints = kDegree + 3;  // the curve and two to spare
+  constexpr int kTerms = kDegree + 1;
+  using Basis = Eigen::Matrix<double, kTerms, 1>;
+  LocalMotion motion;
+  const double t0 = problem.cycle_time[k];
+  std::vector<double> times;
+  std::vector<Vec2> points;
+  auto add = [&](int j) {
+    times.push_back(problem.cycle_time[j] - t0);
+    points.push_back(state.position[j]);
+  };
+  add(k);
+  int before = 0;
+  for (int j = k - 1; j >= 0 && before < kSide && t0 - problem.cycle_time[j] <= kWindow; --j) {
+    if (state.position_active[j] != 0) {
+      add(j);
+      ++before;
+    }
+  }
+  int after = 0;
+  for (int j = k + 1;
+       j < problem.num_cycles() && after < kSide && problem.cycle_time[j] - t0 <= kWindow; ++j) {
+    if (state.position_active[j] != 0) {
+      add(j);
+      ++after;
+    }
+  }
+  const int count = static_cast<int>(times.size());
+  double reach = 0.0;
+  for (double t : times) {
+    reach = std::max(reach, std::abs(t));
+  }
+  reach *= 1.05;
+  // Tricube weights: the near neighbours decide the turn, the far ones only
+  // steady it.
+  std::vector<double> weight(count, 1.0);
+  for (int i = 0; i < count && reach > 0.0; ++i) {
+    const double u = 1.0 - std::pow(std::abs(times[i]) / reach, 3);
+    weight[i] = u * u * u;
+  }
+  auto basis_at = [](double t) { return Basis(1.0, t, t * t, t * t * t); };
+  std::vector<char> keep(count, 1);
+  std::vector<double> misfit(count, 0.0);
+  Eigen::Matrix<double, kTerms, 2> coefficients = Eigen::Matrix<double, kTerms, 2>::Zero();
+  for (int round = 0; round < kRounds; ++round) {
+    Eigen::Matrix<double, kTerms, kTerms> normal = Eigen::Matrix<double, kTerms, kTerms>::Zero();
+    Eigen::Matrix<double, kTerms, 2> right = Eigen::Matrix<double, kTerms, 2>::Zero();
+    int kept = 0;
+    for (int i = 0; i < count; ++i) {
+      if (keep[i] != 0) {
+        const Basis b = basis_at(times[i]);
+        normal += weight[i] * b * b.transpose();
+        right += weight[i] * b * points[i].transpose();
+        ++kept;
+      }
+    }
+    if (kept < kMinPoints) {
+      return motion;
+    }
+    const Eigen::LDLT<Eigen::Matrix<double, kTerms, kTerms>> factor(normal);
+    if (factor.info() != Eigen::Success || !(factor.rcond() > 1e-12)) {
+      return motion;
+    }
+    coefficients = factor.solve(right);
+    std::vector<double> kept_misfits;
+    for (int i = 0; i < count; ++i) {
+      const Basis b = basis_at(times[i]);
+      misfit[i] = (points[i] - (coefficients.transpose() * b)).norm();
+      if (keep[i] != 0) {
+        kept_misfits.push_back(misfit[i]);
+      }
+    }
+    std::nth_element(kept_misfits.begin(), kept_misfits.begin() + kept_misfits.size() / 2,
+                     kept_misfits.end());
+    const double limit = std::max(4.0 * 1.4826 * kept_misfits[kept_misfits.size() / 2], kMinLimit);
+    bool changed = false;
+    int still_kept = 0;
+    for (int i = 0; i < count; ++i) {
+      const char now = misfit[i] <= limit ? 1 : 0;
+      changed = changed || now != keep[i];
+      still_kept += now;
+    }
+    if (!changed || still_kept < kMinPoints) {
+      break;
+    }
+    for (int i = 0; i < count; ++i) {
+      keep[i] = misfit[i] <= limit ? 1 : 0;
+    }
+  }
+  motion.fitted = true;
+  motion.velocity = coefficients.row(1).transpose();
+  motion.acceleration = coefficients.row(2).transpose();
+  motion.jerk = coefficients.row(3).transpose();
+  return motion;
+}
+
+}  // namespace
+
 Problem motion_corrected_problem(const Problem& measured, const Problem& aligned,
                                  const Drive& drive, const State& state) {
   Problem problem = aligned;
@@ -29,12 +151,10 @@ Problem motion_corrected_problem(const Problem& measured, const Problem& aligned
       continue;
     }
     const double t0 = measured.cycle_time[k];
-    // The slope of the line through the neighbours and the cycle itself.
-    const NeighbourLine line = fit_neighbour_line(measured, state, k, /*with_cycle=*/true);
-    if (line.before + line.after < 2 || !line.fitted) {
+    const LocalMotion motion = fit_local_motion(measured, state, k);
+    if (!motion.fitted) {
       continue;
     }
-    const Vec2& velocity = line.velocity;
     for (int o = measured.cycle_begin[k]; o < measured.cycle_begin[k + 1]; ++o) {
       Observation& obs = problem.obs[o];
       const double time = drive.ranges[static_cast<std::size_t>(obs.drive_index)].time_s;
@@ -45,7 +165,8 @@ Problem motion_corrected_problem(const Problem& measured, const Problem& aligned
       if (dt == 0.0) {
         continue;
       }
-      const Vec2 there = state.position[k] + dt * velocity;
+      const Vec2 there = state.position[k] + dt * motion.velocity + dt * dt * motion.acceleration +
+                         dt * dt * dt * motion.jerk;
       const double dz = measured.height_difference[obs.transponder];
       const double moved =
           std::sqrt((state.transponder[obs.transponder] - there).squaredNorm() + dz * dz) -
