@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <map>
 #include <numbers>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -21,6 +22,7 @@
 #include "lprcal/solve.h"
 #include "lprcal/trajectory.h"
 #include "problem.h"
+#include "support/refusal.h"
 #include "support/test_support.h"
 
 namespace lprcal {
@@ -291,16 +293,13 @@ TEST(StraightTrackKnownCoordinate, OneMetreOffIsNamed) {
   Simulation simulation = simulate(options);
   const TransponderSpec* moved = testing::move_known_x(&simulation, 1.0, 21);
   ASSERT_NE(moved, nullptr);
-  try {
-    const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
-    FAIL() << "a 1 m wrong known coordinate was absorbed: " << survey.summary.one_line();
-  } catch (const InputError& e) {
-    std::printf("[message] %s\n", e.what());
-    const std::string what = e.what();
-    EXPECT_EQ(e.file(), "site.toml");
-    EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
-    EXPECT_NE(what.find("transponder " + std::to_string(moved->id)), std::string::npos) << what;
-  }
+  const std::optional<InputError> refusal =
+      testing::solve_refusal(simulation, "a 1 m wrong known coordinate");
+  ASSERT_TRUE(refusal.has_value());
+  const std::string what = refusal->what();
+  EXPECT_EQ(refusal->file(), "site.toml");
+  EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
+  EXPECT_NE(what.find("transponder " + std::to_string(moved->id)), std::string::npos) << what;
 }
 
 // One transponder at (40, 12) ranged from 60 antenna positions along x, on a

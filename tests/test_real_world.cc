@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <map>
+#include <optional>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -21,6 +22,7 @@
 #include "problem.h"
 #include "range_calibration.h"
 #include "range_series.h"
+#include "support/refusal.h"
 #include "support/test_support.h"
 
 namespace lprcal {
@@ -441,19 +443,16 @@ TEST(WrongKnownCoordinate, OneMetreOffIsNamed) {
   // The site as given is consistent: it solves.
   Simulation right = simulate(options);
   ASSERT_TRUE(solve(right.drive, right.site, SolveOptions{}).summary.usable());
-  try {
-    const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
-    FAIL() << "a 1 m wrong known coordinate was absorbed: " << survey.summary.one_line();
-  } catch (const InputError& e) {
-    std::printf("[message] %s\n", e.what());
-    EXPECT_EQ(e.file(), "site.toml");
-    const std::string what = e.what();
-    EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
-    // With one redundant known value the ranges cannot tell which is wrong:
-    // the moved one is named, first or among the others.
-    EXPECT_NE(what.find("transponder " + std::to_string(moved->id)), std::string::npos) << what;
-    EXPECT_NE(what.find("1.0"), std::string::npos) << what;
-  }
+  const std::optional<InputError> refusal =
+      testing::solve_refusal(simulation, "a 1 m wrong known coordinate");
+  ASSERT_TRUE(refusal.has_value());
+  EXPECT_EQ(refusal->file(), "site.toml");
+  const std::string what = refusal->what();
+  EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
+  // With one redundant known value the ranges cannot tell which is wrong:
+  // the moved one is named, first or among the others.
+  EXPECT_NE(what.find("transponder " + std::to_string(moved->id)), std::string::npos) << what;
+  EXPECT_NE(what.find("1.0"), std::string::npos) << what;
 }
 
 // With the range scale estimated and four known values a wrong one was
@@ -473,19 +472,16 @@ TEST(WrongKnownCoordinate, OneMetreOffIsNamedWhereTheRangeScaleIsEstimated) {
   Simulation simulation = simulate(options);
   const TransponderSpec* moved = testing::move_known_x(&simulation, 1.0, 30);
   ASSERT_NE(moved, nullptr);
-  try {
-    const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
-    FAIL() << "a 1 m wrong known coordinate was absorbed: " << survey.summary.one_line();
-  } catch (const InputError& e) {
-    std::printf("[message] %s\n", e.what());
-    EXPECT_EQ(e.file(), "site.toml");
-    const std::string what = e.what();
-    EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
-    const std::string named = "transponder " + std::to_string(moved->id);
-    EXPECT_TRUE(what.find(named + ":") != std::string::npos ||
-                what.find(named + " (") != std::string::npos)
-        << what;
-  }
+  const std::optional<InputError> refusal =
+      testing::solve_refusal(simulation, "a 1 m wrong known coordinate");
+  ASSERT_TRUE(refusal.has_value());
+  EXPECT_EQ(refusal->file(), "site.toml");
+  const std::string what = refusal->what();
+  EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
+  const std::string named = "transponder " + std::to_string(moved->id);
+  EXPECT_TRUE(what.find(named + ":") != std::string::npos ||
+              what.find(named + " (") != std::string::npos)
+      << what;
 }
 
 // Each freed known coordinate is first refined for a few iterations only; a
@@ -498,16 +494,13 @@ TEST(WrongKnownCoordinate, JustBeyondTheLimitIsNamed) {
   Simulation simulation = simulate(options);
   const TransponderSpec* moved = testing::move_known_x(&simulation, 0.45, 17);
   ASSERT_NE(moved, nullptr);
-  try {
-    const Survey survey = solve(simulation.drive, simulation.site, SolveOptions{});
-    FAIL() << "a 0.45 m wrong known coordinate was absorbed: " << survey.summary.one_line();
-  } catch (const InputError& e) {
-    std::printf("[message] %s\n", e.what());
-    const std::string what = e.what();
-    EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
-    EXPECT_NE(what.find("transponder " + std::to_string(moved->id)), std::string::npos) << what;
-    EXPECT_NE(what.find("limit 0.300 m"), std::string::npos) << what;
-  }
+  const std::optional<InputError> refusal =
+      testing::solve_refusal(simulation, "a 0.45 m wrong known coordinate");
+  ASSERT_TRUE(refusal.has_value());
+  const std::string what = refusal->what();
+  EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
+  EXPECT_NE(what.find("transponder " + std::to_string(moved->id)), std::string::npos) << what;
+  EXPECT_NE(what.find("limit 0.300 m"), std::string::npos) << what;
 }
 
 // With the range scale estimated, four known values fix the frame and the
