@@ -1906,6 +1906,7 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state, bool 
   auto misfit = [&](double angle, bool mirrored, Vec2* translation) {
     const double c = std::cos(angle);
     const double s = std::sin(angle);
+    Vec2 sum = Vec2::Zero();
     Vec2 value_mean = Vec2::Zero();
     Vec2 moved_mean = Vec2::Zero();
     std::vector<Vec2> moved;
@@ -1913,10 +1914,12 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state, bool 
       const Vec2 p(k.point.x(), mirrored ? -k.point.y() : k.point.y());
       const Vec2 q(c * p.x() - s * p.y(), s * p.x() + c * p.y());
       moved.push_back(q);
+      sum(k.axis) += k.value - q(k.axis);
       value_mean(k.axis) += k.value / axis_count[k.axis];
       moved_mean(k.axis) += q(k.axis) / axis_count[k.axis];
     }
     fitted_scale = 1.0;
+    *translation = Vec2(sum.x() / axis_count[0], sum.y() / axis_count[1]);
     if (scaled) {
       double covariance = 0.0;
       double variance = 0.0;
@@ -1930,8 +1933,8 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state, bool 
         fitted_scale = std::clamp(covariance / variance, 1.0 - kMaxStartRangeScaleError,
                                   1.0 + kMaxStartRangeScaleError);
       }
+      *translation = value_mean - fitted_scale * moved_mean;
     }
-    *translation = value_mean - fitted_scale * moved_mean;
     double cost = 0.0;
     for (std::size_t i = 0; i < known.size(); ++i) {
       const int a = known[i].axis;
