@@ -128,6 +128,49 @@ INSTANTIATE_TEST_SUITE_P(DISABLED_OutOfReach, RealWorldTest,
                                            Case{SiteKind::kLoop, 5}),
                          case_name);
 
+// The bound the cases above are held to is an expectation over noise draws,
+// and the clean-range oracle is the best estimator on one: over many draws of
+// the same site and drive (SimulationOptions::noise_seed) its mean square
+// error must come to the bound's square. These are the sites whose registered
+// draws put the oracle at 1.35-1.56x the bound. Measured over 64 draws each:
+// 0.97x (hall 1), 0.97x (loop 1), 1.00x (loop 5), with 3, 5 and 7 of the 64
+// draws above 1.3x: issue 3's 1.3x per draw fails one draw in ten or so for
+// the best estimator.
+class BoundOverDrawsTest : public ::testing::TestWithParam<Case> {};
+
+TEST_P(BoundOverDrawsTest, TheCleanRangeOracleMeetsTheBoundOnAverage) {
+  constexpr int kDraws = 64;
+  double oracle_square = 0.0;
+  double bound_square = 0.0;
+  int above = 0;
+  for (int draw = 1; draw <= kDraws; ++draw) {
+    SimulationOptions options;
+    options.kind = std::get<0>(GetParam());
+    options.seed = static_cast<std::uint64_t>(std::get<1>(GetParam()));
+    ASSERT_TRUE(apply_effects("real", &options));
+    options.noise_seed = 1000 + static_cast<std::uint64_t>(draw);
+    const testing::CramerRaoBound bound = testing::cramer_rao_bound_calibrated(options);
+    const testing::SurveyErrors oracle = testing::clean_range_oracle(options);
+    ASSERT_TRUE(std::isfinite(bound.rms_m));
+    ASSERT_GT(oracle.compared, 0);
+    oracle_square += oracle.rms_m * oracle.rms_m;
+    bound_square += bound.rms_m * bound.rms_m;
+    above += oracle.rms_m > 1.3 * bound.rms_m ? 1 : 0;
+  }
+  const double ratio = std::sqrt(oracle_square / bound_square);
+  std::printf(
+      "[figures] %s seed %d over %d noise draws: oracle rms / bound %.3f, %d draws above "
+      "1.3x\n",
+      to_string(std::get<0>(GetParam())), std::get<1>(GetParam()), kDraws, ratio, above);
+  EXPECT_GT(ratio, 0.85);
+  EXPECT_LT(ratio, 1.15);
+}
+
+INSTANTIATE_TEST_SUITE_P(OutOfReachSites, BoundOverDrawsTest,
+                         ::testing::Values(Case{SiteKind::kHall, 1}, Case{SiteKind::kLoop, 1},
+                                           Case{SiteKind::kLoop, 5}),
+                         case_name);
+
 // The start values on the loops the issue's bound is out of reach on (the
 // oracle's max above 3 cm): loop seed 2 with every effect has a transponder
 // with a known y grown on the wrong side of a straight road, left undecided;

@@ -38,6 +38,35 @@ TEST(SimulateEffects, NamedSetsSetTheErrorFields) {
   EXPECT_FALSE(apply_effects("realistic", &options));
 }
 
+// Another noise draw of the same survey: the site, the truth, the cycles and
+// which transponders answer in each stay; the ranges change.
+TEST(SimulateEffects, ANoiseSeedRedrawsOnlyTheRanges) {
+  SimulationOptions options;
+  options.kind = SiteKind::kHall;
+  options.seed = 3;
+  ASSERT_TRUE(apply_effects("real", &options));
+  const Simulation own = simulate(options);
+  options.noise_seed = options.seed;
+  const Simulation same = simulate(options);
+  options.noise_seed = 77;
+  const Simulation other = simulate(options);
+  ASSERT_EQ(own.drive.ranges.size(), same.drive.ranges.size());
+  ASSERT_EQ(own.drive.ranges.size(), other.drive.ranges.size());
+  ASSERT_EQ(own.truth.size(), other.truth.size());
+  for (std::size_t i = 0; i < own.truth.size(); ++i) {
+    EXPECT_EQ(own.truth[i].x_m, other.truth[i].x_m);
+    EXPECT_EQ(own.truth[i].y_m, other.truth[i].y_m);
+  }
+  std::size_t differing = 0;
+  for (std::size_t i = 0; i < own.drive.ranges.size(); ++i) {
+    EXPECT_EQ(own.drive.ranges[i].range_m, same.drive.ranges[i].range_m);
+    EXPECT_EQ(own.drive.ranges[i].cycle, other.drive.ranges[i].cycle);
+    EXPECT_EQ(own.drive.ranges[i].transponder, other.drive.ranges[i].transponder);
+    differing += own.drive.ranges[i].range_m != other.drive.ranges[i].range_m ? 1 : 0;
+  }
+  EXPECT_GT(differing, own.drive.ranges.size() * 9 / 10);
+}
+
 TEST(SimulateEffects, RefusesNonsenseOptions) {
   SimulationOptions options;
   options.range_scale = 1.5;

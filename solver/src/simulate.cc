@@ -977,11 +977,12 @@ Simulation simulate(const SimulationOptions& options) {
     sightings.insert(sightings.end(), answered.begin(), answered.end());
   }
 
-  Random bursts(options.seed, options.kind, Stream::kBursts);
+  const std::uint64_t noise_seed = options.noise_seed != 0 ? options.noise_seed : options.seed;
+  Random bursts(noise_seed, options.kind, Stream::kBursts);
   place_multipath_bursts(sightings, count, options, bursts);
 
   // What the unit reports for each sighting.
-  Random noise(options.seed, options.kind, Stream::kNoise);
+  Random noise(noise_seed, options.kind, Stream::kNoise);
   constexpr std::array<int, 4> kErrorCodes = {1, 2, 4, 5};  // no peak, too low, speed, botched
   Drive& drive = sim.drive;
   drive.source = "";

@@ -21,6 +21,10 @@ bool parse_site_kind(const std::string& text, SiteKind* kind);
 struct SimulationOptions {
   SiteKind kind = SiteKind::kLoop;
   std::uint64_t seed = 1;
+  // 0: the seed's own. Otherwise the ranges' noise, multipath bursts and
+  // outliers are drawn from this seed on the seed's site and drive: another
+  // draw of the same survey, to measure an estimator over many.
+  std::uint64_t noise_seed = 0;
   double range_sigma_m = 0.03;
   double max_range_m = 100.0;
   int min_visible = 5;  // transponders answering per cycle
