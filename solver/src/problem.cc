@@ -236,12 +236,10 @@ Problem build_problem(const Drive& drive, const Site& site) {
   return problem;
 }
 
-NeighbourLine fit_neighbour_line(const Problem& problem, const State& state, int k,
-                                 bool with_cycle) {
-  return fit_neighbour_line_through(
-      problem, k, with_cycle ? &state.position[k] : nullptr, [&state](int j) -> const Vec2* {
-        return state.position_active[j] != 0 ? &state.position[j] : nullptr;
-      });
+NeighbourLine fit_neighbour_line(const Problem& problem, const State& state, int k) {
+  return fit_neighbour_line_through(problem, k, nullptr, [&state](int j) -> const Vec2* {
+    return state.position_active[j] != 0 ? &state.position[j] : nullptr;
+  });
 }
 
 }  // namespace lprcal::internal

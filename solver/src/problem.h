@@ -122,9 +122,9 @@ struct State {
 // than the height difference it must span).
 Problem build_problem(const Drive& drive, const Site& site);
 
-// The straight line through the located cycles around cycle k: up to three
-// each side within two seconds of its instant, and k itself if `with_cycle`,
-// by least squares in time relative to k's instant. The drive is smooth, so
+// The straight line through the located cycles around cycle k, k itself left
+// out: up to three each side within two seconds of its instant, by least
+// squares in time relative to k's instant. The drive is smooth, so
 // it says where the antenna was at k and how fast it moved. `fitted` is
 // false where k has no time or the neighbours fix no line; callers ask for
 // the sides they need.
@@ -135,8 +135,7 @@ struct NeighbourLine {
   Vec2 at_cycle = Vec2::Zero();  // the line at k's instant
   Vec2 velocity = Vec2::Zero();
 };
-NeighbourLine fit_neighbour_line(const Problem& problem, const State& state, int k,
-                                 bool with_cycle);
+NeighbourLine fit_neighbour_line(const Problem& problem, const State& state, int k);
 
 // fit_neighbour_line with the located cycles read through `located(j)`: cycle
 // j's position, or nullptr where j is not located; k itself enters at

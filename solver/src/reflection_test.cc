@@ -64,7 +64,7 @@ bool fit_point(const std::vector<Ranged>& ranged, const std::vector<char>& use, 
 // Where the drive puts cycle k by its neighbours alone (some on each side),
 // at the cycle's instant. NaN where the neighbours do not say.
 Vec2 predicted_by_neighbours(const Problem& problem, const State& state, int k) {
-  const NeighbourLine line = fit_neighbour_line(problem, state, k, /*with_cycle=*/false);
+  const NeighbourLine line = fit_neighbour_line(problem, state, k);
   if (line.before == 0 || line.after == 0 || !line.fitted) {
     return Vec2(std::nan(""), std::nan(""));
   }
