@@ -184,7 +184,7 @@ TEST(ConsistencyEndToEnd, RealWorldSeedSiteSeedFiveIsRightOrRefused) {
   // standard errors) since the polled ranges move along a reconstruction
   // refused for its unexplained cycles too; named on that refusal before.
   // Since the screening's loss is one-sided (solve.cc) it converges right
-  // (RealWorldSeedFive in tests/test_real_world.cc).
+  // (Seed/RealWorldTest seed_seed5 in tests/test_real_world.cc).
   if (survey.summary.termination != TerminationType::kConvergence) {
     EXPECT_NE(survey.summary.message.find("transponder 18 fits the reconstruction"),
               std::string::npos)
