@@ -1898,12 +1898,16 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state, bool 
   // A scale needs a known value beyond the four that fix a similarity, or
   // every start would fit (and its mirror image alike).
   const bool scaled = fit_scale && known.size() > 4;
-  double fitted_scale = 1.0;
+  struct Motion {
+    double cost = 0.0;  // sum of the squared misfits of the known values
+    Vec2 translation = Vec2::Zero();
+    double scale = 1.0;
+  };
   // For a given rotation (and mirror), the best translation is the mean misfit
   // per axis; with a scale, the scale is the least-squares slope of the known
   // values over the rotated start's, about those means, within the plausible
   // range.
-  auto misfit = [&](double angle, bool mirrored, Vec2* translation) {
+  auto motion_at = [&](double angle, bool mirrored) {
     const double c = std::cos(angle);
     const double s = std::sin(angle);
     Vec2 sum = Vec2::Zero();
@@ -1918,8 +1922,8 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state, bool 
       value_mean(k.axis) += k.value / axis_count[k.axis];
       moved_mean(k.axis) += q(k.axis) / axis_count[k.axis];
     }
-    fitted_scale = 1.0;
-    *translation = Vec2(sum.x() / axis_count[0], sum.y() / axis_count[1]);
+    Motion motion;
+    motion.translation = Vec2(sum.x() / axis_count[0], sum.y() / axis_count[1]);
     if (scaled) {
       double covariance = 0.0;
       double variance = 0.0;
@@ -1930,18 +1934,17 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state, bool 
         variance += dq * dq;
       }
       if (variance > 0.0) {
-        fitted_scale = std::clamp(covariance / variance, 1.0 - kMaxStartRangeScaleError,
+        motion.scale = std::clamp(covariance / variance, 1.0 - kMaxStartRangeScaleError,
                                   1.0 + kMaxStartRangeScaleError);
       }
-      *translation = value_mean - fitted_scale * moved_mean;
+      motion.translation = value_mean - motion.scale * moved_mean;
     }
-    double cost = 0.0;
     for (std::size_t i = 0; i < known.size(); ++i) {
       const int a = known[i].axis;
-      const double r = known[i].value - fitted_scale * moved[i](a) - (*translation)(a);
-      cost += r * r;
+      const double r = known[i].value - motion.scale * moved[i](a) - motion.translation(a);
+      motion.cost += r * r;
     }
-    return cost;
+    return motion;
   };
   double best_cost = std::numeric_limits<double>::infinity();
   double other_cost = std::numeric_limits<double>::infinity();
@@ -1951,10 +1954,9 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state, bool 
     constexpr int kSteps = 3600;
     double angle_best = 0.0;
     double cost_best = std::numeric_limits<double>::infinity();
-    Vec2 translation;
     for (int i = 0; i < kSteps; ++i) {
       const double angle = 2.0 * kPi * i / kSteps;
-      const double cost = misfit(angle, mirrored != 0, &translation);
+      const double cost = motion_at(angle, mirrored != 0).cost;
       if (cost < cost_best) {
         cost_best = cost;
         angle_best = angle;
@@ -1966,14 +1968,14 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state, bool 
     for (int i = 0; i < 60; ++i) {
       const double m1 = lo + 0.381966 * (hi - lo);
       const double m2 = hi - 0.381966 * (hi - lo);
-      if (misfit(m1, mirrored != 0, &translation) < misfit(m2, mirrored != 0, &translation)) {
+      if (motion_at(m1, mirrored != 0).cost < motion_at(m2, mirrored != 0).cost) {
         hi = m2;
       } else {
         lo = m1;
       }
     }
     angle_best = 0.5 * (lo + hi);
-    cost_best = misfit(angle_best, mirrored != 0, &translation);
+    cost_best = motion_at(angle_best, mirrored != 0).cost;
     if (cost_best < best_cost) {
       other_cost = best_cost;
       best_cost = cost_best;
@@ -1983,14 +1985,12 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state, bool 
       other_cost = cost_best;
     }
   }
-  Vec2 translation;
-  misfit(best_angle, best_mirrored, &translation);
+  const Motion best = motion_at(best_angle, best_mirrored);
   const double c = std::cos(best_angle);
   const double s = std::sin(best_angle);
-  const double scale = fitted_scale;
   auto transform = [&](Vec2* v) {
     const Vec2 p(v->x(), best_mirrored ? -v->y() : v->y());
-    *v = scale * Vec2(c * p.x() - s * p.y(), s * p.x() + c * p.y()) + translation;
+    *v = best.scale * Vec2(c * p.x() - s * p.y(), s * p.x() + c * p.y()) + best.translation;
   };
   for (Vec2& t : state->transponder) {
     transform(&t);
@@ -2001,7 +2001,7 @@ Alignment align_to_known_coordinates(const Problem& problem, State* state, bool 
   alignment.rms_m = std::sqrt(best_cost / static_cast<double>(known.size()));
   alignment.other_mirror_rms_m = std::sqrt(other_cost / static_cast<double>(known.size()));
   alignment.scaled = scaled;
-  alignment.scale = scale;
+  alignment.scale = best.scale;
   return alignment;
 }
 

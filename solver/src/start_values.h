@@ -84,6 +84,7 @@ struct Alignment {
 // ten times what an antenna delay line or a clock's drift gives (a few
 // 1e-4), and far below what a misplaced cluster needs to look right.
 constexpr double kMaxStartRangeScaleError = 0.01;
+
 struct StartResult {
   bool ok = false;
   std::string message;
