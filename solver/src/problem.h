@@ -9,6 +9,8 @@
 #include <cmath>
 #include <cstdint>
 #include <string>
+#include <tuple>
+#include <utility>
 #include <vector>
 
 #include "lprcal/drive.h"
@@ -137,6 +139,32 @@ struct NeighbourLine {
 };
 NeighbourLine fit_neighbour_line(const Problem& problem, const State& state, int k);
 
+// Calls visit(j, position) for the located cycles j around cycle k, nearest
+// first, before k and then after it: up to `side` each side within `window`
+// seconds of k's instant. `located(j)` is j's position, or nullptr where j is
+// not located. Returns how many it visited before and after k.
+template <typename Located, typename Visit>
+std::pair<int, int> visit_neighbours(const Problem& problem, int k, int side, double window,
+                                     const Located& located, const Visit& visit) {
+  const double t0 = problem.cycle_time[k];
+  int before = 0;
+  for (int j = k - 1; j >= 0 && before < side && t0 - problem.cycle_time[j] <= window; --j) {
+    if (const Vec2* position = located(j); position != nullptr) {
+      visit(j, *position);
+      ++before;
+    }
+  }
+  int after = 0;
+  for (int j = k + 1;
+       j < problem.num_cycles() && after < side && problem.cycle_time[j] - t0 <= window; ++j) {
+    if (const Vec2* position = located(j); position != nullptr) {
+      visit(j, *position);
+      ++after;
+    }
+  }
+  return {before, after};
+}
+
 // fit_neighbour_line with the located cycles read through `located(j)`: cycle
 // j's position, or nullptr where j is not located; k itself enters at
 // `own_position` unless that is nullptr. For a caller that places cycles on
@@ -167,20 +195,7 @@ NeighbourLine fit_neighbour_line_through(const Problem& problem, int k, const Ve
   if (own_position != nullptr) {
     add(k, *own_position);
   }
-  for (int j = k - 1; j >= 0 && line.before < kSide && t0 - problem.cycle_time[j] <= kWindow; --j) {
-    if (const Vec2* position = located(j); position != nullptr) {
-      add(j, *position);
-      ++line.before;
-    }
-  }
-  for (int j = k + 1;
-       j < problem.num_cycles() && line.after < kSide && problem.cycle_time[j] - t0 <= kWindow;
-       ++j) {
-    if (const Vec2* position = located(j); position != nullptr) {
-      add(j, *position);
-      ++line.after;
-    }
-  }
+  std::tie(line.before, line.after) = visit_neighbours(problem, k, kSide, kWindow, located, add);
   const double denominator = sw * stt - st * st;
   if (!(denominator > 1e-12)) {
     return line;

@@ -51,36 +51,28 @@ LocalMotion fit_local_motion(const Problem& problem, const State& state, int k) 
   const double t0 = problem.cycle_time[k];
   std::vector<double> times;
   std::vector<Vec2> points;
-  auto add = [&](int j) {
+  auto add = [&](int j, const Vec2& position) {
     times.push_back(problem.cycle_time[j] - t0);
-    points.push_back(state.position[j]);
+    points.push_back(position);
   };
-  add(k);
-  int before = 0;
-  for (int j = k - 1; j >= 0 && before < kSide && t0 - problem.cycle_time[j] <= kWindow; --j) {
-    if (state.position_active[j] != 0) {
-      add(j);
-      ++before;
-    }
-  }
-  int after = 0;
-  for (int j = k + 1;
-       j < problem.num_cycles() && after < kSide && problem.cycle_time[j] - t0 <= kWindow; ++j) {
-    if (state.position_active[j] != 0) {
-      add(j);
-      ++after;
-    }
-  }
+  add(k, state.position[k]);
+  visit_neighbours(
+      problem, k, kSide, kWindow,
+      [&state](int j) { return state.position_active[j] != 0 ? &state.position[j] : nullptr; },
+      add);
   const int count = static_cast<int>(times.size());
   double reach = 0.0;
   for (double t : times) {
     reach = std::max(reach, std::abs(t));
   }
-  reach *= 1.05;
+  if (count < kMinPoints || !(reach > 0.0)) {
+    return motion;
+  }
   // Tricube weights: the near neighbours decide the turn, the far ones only
-  // steady it.
-  std::vector<double> weight(count, 1.0);
-  for (int i = 0; i < count && reach > 0.0; ++i) {
+  // steady it; the farthest is kept just inside the window, with a weight.
+  reach *= 1.05;
+  std::vector<double> weight(count);
+  for (int i = 0; i < count; ++i) {
     const double u = 1.0 - std::pow(std::abs(times[i]) / reach, 3);
     weight[i] = u * u * u;
   }
@@ -119,19 +111,14 @@ LocalMotion fit_local_motion(const Problem& problem, const State& state, int k) 
     std::nth_element(kept_misfits.begin(), kept_misfits.begin() + kept_misfits.size() / 2,
                      kept_misfits.end());
     const double limit = std::max(4.0 * 1.4826 * kept_misfits[kept_misfits.size() / 2], kMinLimit);
-    bool changed = false;
-    int still_kept = 0;
+    std::vector<char> next(count);
     for (int i = 0; i < count; ++i) {
-      const char now = misfit[i] <= limit ? 1 : 0;
-      changed = changed || now != keep[i];
-      still_kept += now;
+      next[i] = misfit[i] <= limit ? 1 : 0;
     }
-    if (!changed || still_kept < kMinPoints) {
+    if (next == keep || std::count(next.begin(), next.end(), 1) < kMinPoints) {
       break;
     }
-    for (int i = 0; i < count; ++i) {
-      keep[i] = misfit[i] <= limit ? 1 : 0;
-    }
+    keep = std::move(next);
   }
   motion.fitted = true;
   motion.velocity = coefficients.row(1).transpose();
