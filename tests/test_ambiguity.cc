@@ -10,7 +10,6 @@
 #include <cstdio>
 #include <map>
 #include <numbers>
-#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -293,13 +292,9 @@ TEST(StraightTrackKnownCoordinate, OneMetreOffIsNamed) {
   Simulation simulation = simulate(options);
   const TransponderSpec* moved = testing::move_known_x(&simulation, 1.0, 21);
   ASSERT_NE(moved, nullptr);
-  const std::optional<InputError> refusal =
-      testing::solve_refusal(simulation, "a 1 m wrong known coordinate");
-  ASSERT_TRUE(refusal.has_value());
-  const std::string what = refusal->what();
-  EXPECT_EQ(refusal->file(), "site.toml");
-  EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
-  EXPECT_NE(what.find("transponder " + std::to_string(moved->id)), std::string::npos) << what;
+  EXPECT_FALSE(
+      testing::wrong_known_coordinate_refusal(simulation, *moved, "a 1 m wrong known coordinate")
+          .empty());
 }
 
 // One transponder at (40, 12) ranged from 60 antenna positions along x, on a

@@ -11,7 +11,6 @@
 #include <cstdint>
 #include <cstdio>
 #include <map>
-#include <optional>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -486,15 +485,9 @@ TEST(WrongKnownCoordinate, OneMetreOffIsNamed) {
   // The site as given is consistent: it solves.
   Simulation right = simulate(options);
   ASSERT_TRUE(solve(right.drive, right.site, SolveOptions{}).summary.usable());
-  const std::optional<InputError> refusal =
-      testing::solve_refusal(simulation, "a 1 m wrong known coordinate");
-  ASSERT_TRUE(refusal.has_value());
-  EXPECT_EQ(refusal->file(), "site.toml");
-  const std::string what = refusal->what();
-  EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
-  // With one redundant known value the ranges cannot tell which is wrong:
-  // the moved one is named, first or among the others.
-  EXPECT_NE(what.find("transponder " + std::to_string(moved->id)), std::string::npos) << what;
+  const std::string what =
+      testing::wrong_known_coordinate_refusal(simulation, *moved, "a 1 m wrong known coordinate");
+  ASSERT_FALSE(what.empty());
   EXPECT_NE(what.find("1.0"), std::string::npos) << what;
 }
 
@@ -515,16 +508,9 @@ TEST(WrongKnownCoordinate, OneMetreOffIsNamedWhereTheRangeScaleIsEstimated) {
   Simulation simulation = simulate(options);
   const TransponderSpec* moved = testing::move_known_x(&simulation, 1.0, 30);
   ASSERT_NE(moved, nullptr);
-  const std::optional<InputError> refusal =
-      testing::solve_refusal(simulation, "a 1 m wrong known coordinate");
-  ASSERT_TRUE(refusal.has_value());
-  EXPECT_EQ(refusal->file(), "site.toml");
-  const std::string what = refusal->what();
-  EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
-  const std::string named = "transponder " + std::to_string(moved->id);
-  EXPECT_TRUE(what.find(named + ":") != std::string::npos ||
-              what.find(named + " (") != std::string::npos)
-      << what;
+  EXPECT_FALSE(
+      testing::wrong_known_coordinate_refusal(simulation, *moved, "a 1 m wrong known coordinate")
+          .empty());
 }
 
 // Each freed known coordinate is first refined for a few iterations only; a
@@ -537,12 +523,9 @@ TEST(WrongKnownCoordinate, JustBeyondTheLimitIsNamed) {
   Simulation simulation = simulate(options);
   const TransponderSpec* moved = testing::move_known_x(&simulation, 0.45, 17);
   ASSERT_NE(moved, nullptr);
-  const std::optional<InputError> refusal =
-      testing::solve_refusal(simulation, "a 0.45 m wrong known coordinate");
-  ASSERT_TRUE(refusal.has_value());
-  const std::string what = refusal->what();
-  EXPECT_NE(what.find("wrong or moved known coordinate"), std::string::npos) << what;
-  EXPECT_NE(what.find("transponder " + std::to_string(moved->id)), std::string::npos) << what;
+  const std::string what = testing::wrong_known_coordinate_refusal(
+      simulation, *moved, "a 0.45 m wrong known coordinate");
+  ASSERT_FALSE(what.empty());
   EXPECT_NE(what.find("limit 0.300 m"), std::string::npos) << what;
 }
 
