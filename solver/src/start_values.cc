@@ -2,7 +2,9 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
 #include <atomic>
+#include <cassert>
 #include <cmath>
 #include <cstdint>
 #include <exception>
@@ -200,6 +202,29 @@ struct Upgrade {
   }
 };
 
+// The block's transponders T_i = M u_i under one upgrade, computed once per
+// evaluation instead of once per range (14 % of the fit's instructions). A
+// block has four transponders; the buffer is on the stack, as nothing in the
+// upgrade fit's iterations allocates.
+class UpgradedTransponders {
+ public:
+  static constexpr int kMaxTransponders = 8;
+
+  UpgradedTransponders(const Factorisation& f, const Upgrade& g)
+      : count_(static_cast<int>(f.u.rows())) {
+    assert(count_ <= kMaxTransponders);
+    const Mat2 mm = g.m();
+    for (int i = 0; i < count_; ++i) {
+      points_[static_cast<std::size_t>(i)] = mm * Vec2(f.u(i, 0), f.u(i, 1));
+    }
+  }
+  const Vec2& at(int i) const { return points_[static_cast<std::size_t>(i)]; }
+
+ private:
+  int count_;
+  std::array<Vec2, kMaxTransponders> points_;
+};
+
 // Gauss-Newton normal equations of the upgrade's residuals, with the analytic
 // Jacobian: r_ki = |T_i - B_k| - h_ik, T_i = M u_i, B_k = -M^-T v_k / 2 + t.
 // Accumulated in place, so an iteration costs one pass over the block's ranges
@@ -209,10 +234,13 @@ double upgrade_normal_equations(const Factorisation& f, const Upgrade& g,
                                 Eigen::Matrix<double, 5, 1>* jtr) {
   const int m = static_cast<int>(f.u.rows());
   const int n = static_cast<int>(f.v.rows());
-  const Mat2 mm = g.m();
   const Mat2 mit = g.m_inverse_transpose();
-  jtj->setZero();
-  jtr->setZero();
+  const UpgradedTransponders transponders(f, g);
+  // Summed in locals, not through the output pointers: the compiler cannot
+  // rule out that those alias the factorisation it reads, so every term was a
+  // load and a store to memory and the loop waited on its own stores.
+  Eigen::Matrix<double, 5, 5> sum_jtj = Eigen::Matrix<double, 5, 5>::Zero();
+  Eigen::Matrix<double, 5, 1> sum_jtr = Eigen::Matrix<double, 5, 1>::Zero();
   double cost = 0.0;
   for (int k = 0; k < n; ++k) {
     const double v0 = f.v(k, 0);
@@ -225,7 +253,7 @@ double upgrade_normal_equations(const Factorisation& f, const Upgrade& g,
     for (int i = 0; i < m; ++i) {
       const double u0 = f.u(i, 0);
       const double u1 = f.u(i, 1);
-      const Vec2 d = mm * Vec2(u0, u1) - b;
+      const Vec2 d = transponders.at(i) - b;
       const double length = d.norm();
       const double r = length - f.horizontal(i, k);
       cost += r * r;
@@ -234,31 +262,33 @@ double upgrade_normal_equations(const Factorisation& f, const Upgrade& g,
                            unit.y() * u1 - unit.dot(db_dc), -unit.x(), -unit.y()};
       // The upper triangle by hand: Eigen's rank update of a 5x5 cost twice the rest.
       for (int row = 0; row < 5; ++row) {
-        (*jtr)(row) += r * j[row];
+        sum_jtr(row) += r * j[row];
         for (int col = row; col < 5; ++col) {
-          (*jtj)(row, col) += j[row] * j[col];
+          sum_jtj(row, col) += j[row] * j[col];
         }
       }
     }
   }
   for (int row = 0; row < 5; ++row) {
     for (int col = 0; col < row; ++col) {
-      (*jtj)(row, col) = (*jtj)(col, row);
+      sum_jtj(row, col) = sum_jtj(col, row);
     }
   }
+  *jtj = sum_jtj;
+  *jtr = sum_jtr;
   return cost;
 }
 
 double upgrade_cost(const Factorisation& f, const Upgrade& g) {
   const int m = static_cast<int>(f.u.rows());
   const int n = static_cast<int>(f.v.rows());
-  const Mat2 mm = g.m();
   const Mat2 mit = g.m_inverse_transpose();
+  const UpgradedTransponders transponders(f, g);
   double cost = 0.0;
   for (int k = 0; k < n; ++k) {
     const Vec2 b = -0.5 * mit * Vec2(f.v(k, 0), f.v(k, 1)) + g.t;
     for (int i = 0; i < m; ++i) {
-      const double r = (mm * Vec2(f.u(i, 0), f.u(i, 1)) - b).norm() - f.horizontal(i, k);
+      const double r = (transponders.at(i) - b).norm() - f.horizontal(i, k);
       cost += r * r;
     }
   }
@@ -317,7 +347,7 @@ bool factorize_block(const Problem& problem, const Visibility& visibility, const
                      State* state) {
   const int m = static_cast<int>(block.transponders.size());
   const int n = static_cast<int>(block.cycles.size());
-  if (m < 3 || n < 6) {
+  if (m < 3 || m > UpgradedTransponders::kMaxTransponders || n < 6) {
     return false;
   }
   Factorisation f;
