@@ -419,7 +419,13 @@ void SchurSolver::back_substitute(const BlockSystem& system, const std::vector<V
       Vec2 r = -system.gb[k];
       for (int i = cycle_obs_begin_[k]; i < cycle_obs_begin_[k + 1]; ++i) {
         const int o = cycle_obs_[i];
-        r -= system.tb[o].transpose() * dT[problem_.obs[o].transponder];
+        // r -= W^T dT by hand, in the order Eigen sums it: the expression
+        // went through a temporary on the stack for every range, and the
+        // whole Schur step took a sixth longer.
+        const Mat2& w = system.tb[o];
+        const Vec2& step = dT[problem_.obs[o].transponder];
+        r.x() -= w(0, 0) * step.x() + w(1, 0) * step.y();
+        r.y() -= w(0, 1) * step.x() + w(1, 1) * step.y();
       }
       (*dB)[k] = position_inverse_[k] * r;
     }
