@@ -46,6 +46,18 @@ ActiveSet ActiveSet::from_state(const Problem& problem, const State& state,
 
 namespace {
 
+// A B^T of two 2 x 2 blocks by hand, summed in the order Eigen sums it (so
+// the results are the same to the bit): Eigen's expression went through a
+// temporary on the stack, once for every pair of a cycle's ranges.
+Mat2 times_transpose(const Mat2& a, const Mat2& b) {
+  Mat2 out;
+  out(0, 0) = a(0, 0) * b(0, 0) + a(0, 1) * b(0, 1);
+  out(1, 0) = a(1, 0) * b(0, 0) + a(1, 1) * b(0, 1);
+  out(0, 1) = a(0, 0) * b(1, 0) + a(0, 1) * b(1, 1);
+  out(1, 1) = a(1, 0) * b(1, 0) + a(1, 1) * b(1, 1);
+  return out;
+}
+
 // Damping scale per coordinate. The magnitude, because Newton's Hessian can
 // have negative diagonal entries far from the minimum.
 double clamp_diagonal(double value) {
@@ -321,7 +333,7 @@ bool SchurSolver::reduce_unmasked(const BlockSystem& system, double lambda) {
       const int* code = cycle_pair_code_.data() + cycle_pair_begin_[k];
       for (int a = 0; a < count; ++a) {
         for (int b = a; b < count; ++b, ++code) {
-          const Mat2 product = wc[a] * system.tb[used[b]].transpose();
+          const Mat2 product = times_transpose(wc[a], system.tb[used[b]]);
           Mat2& block = blocks[*code >> 2];
           switch (*code & 3) {
             case 0:
