@@ -27,6 +27,7 @@
 
 #include "block_system.h"
 #include "levenberg_marquardt.h"
+#include "lprcal/memory.h"
 #include "lprcal/simulate.h"
 #include "lprcal/solve.h"
 #include "lprcal/survey.h"
@@ -518,6 +519,9 @@ void register_huge_benchmarks() {
 }  // namespace lprcal
 
 int main(int argc, char** argv) {
+  // As the lprcal program sets it, so that BM_Solve measures what `lprcal
+  // solve` does; Ceres' runs in the same process get the same allocator.
+  lprcal::keep_freed_memory_for_reuse();
   lprcal::register_benchmarks();
   // --large and --huge (ours, taken out before Google Benchmark sees the arguments) add the
   // port cases and the terminal cases.

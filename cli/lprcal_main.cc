@@ -25,6 +25,7 @@
 #include "client_commands.h"
 #include "lprcal/error.h"
 #include "lprcal/io.h"
+#include "lprcal/memory.h"
 #include "lprcal/report.h"
 #include "lprcal/simulate.h"
 #include "lprcal/solve.h"
@@ -409,6 +410,9 @@ int run_demo(const SimulateArguments& args) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // A short-lived process whose solve is its work: freed memory is kept for
+  // the next block (lprcal/memory.h; the full port's solve 0.85x).
+  lprcal::keep_freed_memory_for_reuse();
   CLI::App app{"lprcal: survey LPR transponders from the ranges of one reference drive"};
   app.set_version_flag("--version", std::string("lprcal ") + LPRCAL_VERSION);
   app.require_subcommand(1);

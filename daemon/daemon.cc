@@ -10,6 +10,7 @@
 #include "log.h"
 #include "lprcal/error.h"
 #include "lprcal/io.h"
+#include "lprcal/memory.h"
 #include "lprcal/solve.h"
 #include "survey_json.h"
 #include "table_formats.h"
@@ -413,6 +414,9 @@ void Daemon::start_job(JobKind kind, std::int64_t id, std::function<JobResult(Jo
     } catch (const std::exception& e) {
       result = {false, e.what(), {}};
     }
+    // The daemon lives on between jobs: what the solve freed (a port's
+    // calibration peaks near 400 MB) goes back to the kernel, not kept.
+    lprcal::release_freed_memory();
     {
       const std::lock_guard<std::mutex> lock(job->mutex);
       job->result = std::move(result);

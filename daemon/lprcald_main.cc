@@ -11,8 +11,12 @@
 #include "daemon.h"
 #include "log.h"
 #include "lprcal/error.h"
+#include "lprcal/memory.h"
 
 int main(int argc, char** argv) {
+  // Freed memory is kept for reuse during a job and given back after it
+  // (Daemon::start_job): lprcal/memory.h.
+  lprcal::keep_freed_memory_for_reuse();
   CLI::App app{"lprcald: records the reference drive, calibrates, writes the table back"};
   std::string config_path = "/etc/lprcal/lprcald.toml";
   std::vector<std::string> overrides;
