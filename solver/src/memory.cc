@@ -32,9 +32,9 @@ long long resident_bytes() {
 
 bool keep_freed_memory_for_reuse() {
 #if defined(__GLIBC__)
-  // Blocks come from the heap (a thread's arena maps a heap of its own where a
-  // block is larger than 64 MB, as it must), and the heap is not trimmed.
-  constexpr int kNeverTrim = 2147483647;
+  // Blocks come from the heap, and the heap is not trimmed. A thread's arena
+  // still maps a block larger than its 64 MB heaps: nothing else can hold it.
+  constexpr int kNeverTrim = 2147483647;  // bytes free at the heap's top: the largest int
   return mallopt(M_MMAP_MAX, 0) == 1 && mallopt(M_TRIM_THRESHOLD, kNeverTrim) == 1;
 #else
   return false;

@@ -13,7 +13,7 @@ namespace lprcal {
 
 // Freed memory stays with the process for the next allocation: no mapping
 // per block, no trimming of the heap. Returns false where the allocator does
-// not take the settings (not glibc), leaving it as it was.
+// not take the settings (not glibc's: a sanitizer's, say).
 bool keep_freed_memory_for_reuse();
 
 // Gives the freed memory back to the kernel, after a solve in a process that
