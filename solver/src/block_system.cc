@@ -76,7 +76,7 @@ Mat2 damped(const Mat2& m, double lambda) {
 int thread_count(int requested) {
   const int count =
       requested > 0 ? requested : static_cast<int>(std::thread::hardware_concurrency());
-  return std::clamp(count, 1, 64);
+  return std::clamp(count, 1, kMaxThreads);
 }
 
 int thread_count(int requested, int pieces) {

@@ -47,8 +47,11 @@ struct ActiveSet {
 
 class ReducedSystemSolver;
 
+// SolveOptions::threads' upper bound: no pool has more workers.
+constexpr int kMaxThreads = 64;
+
 // The threads to run on for a requested count: 0 is every core; at least 1,
-// at most 64 (SolveOptions::threads' bounds).
+// at most kMaxThreads.
 int thread_count(int requested);
 // The threads for `pieces` independent pieces of work: thread_count(requested),
 // no more than the pieces, at least 1.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cassert>
 #include <cmath>
 #include <limits>
 
@@ -22,7 +23,10 @@ double model_decrease(const Problem& problem, const ActiveSet& active, const Blo
     dhd += dT[t].dot(system.tt[t] * dT[t]);
   }
   const int chunks = workers != nullptr ? workers->size() : 1;
-  std::vector<std::array<double, 2>> partial(static_cast<std::size_t>(chunks), {0.0, 0.0});
+  // On the stack: called once or twice every iteration, where nothing is to
+  // be allocated.
+  std::array<std::array<double, 2>, kMaxThreads> partial{};
+  assert(chunks <= kMaxThreads);  // the solver's pool is sized by thread_count()
   split_over(workers, problem.num_cycles(), [&](int worker, int begin, int end) {
     double cycle_gd = 0.0;
     double cycle_dhd = 0.0;
@@ -40,9 +44,9 @@ double model_decrease(const Problem& problem, const ActiveSet& active, const Blo
     }
     partial[static_cast<std::size_t>(worker)] = {cycle_gd, cycle_dhd};
   });
-  for (const auto& [part_gd, part_dhd] : partial) {
-    gd += part_gd;
-    dhd += part_dhd;
+  for (int worker = 0; worker < chunks; ++worker) {
+    gd += partial[static_cast<std::size_t>(worker)][0];
+    dhd += partial[static_cast<std::size_t>(worker)][1];
   }
   return -(gd + 0.5 * dhd);
 }
