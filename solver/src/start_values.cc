@@ -210,25 +210,25 @@ class UpgradedTransponders {
  public:
   static constexpr int kMaxTransponders = 8;
 
-  UpgradedTransponders(const Factorisation& f, const Upgrade& g)
-      : count_(static_cast<int>(f.u.rows())) {
-    assert(count_ <= kMaxTransponders);
+  UpgradedTransponders(const Factorisation& f, const Upgrade& g) {
+    const int count = static_cast<int>(f.u.rows());
+    assert(count <= kMaxTransponders);
     const Mat2 mm = g.m();
-    for (int i = 0; i < count_; ++i) {
+    for (int i = 0; i < count; ++i) {
       points_[static_cast<std::size_t>(i)] = mm * Vec2(f.u(i, 0), f.u(i, 1));
     }
   }
   const Vec2& at(int i) const { return points_[static_cast<std::size_t>(i)]; }
 
  private:
-  int count_;
   std::array<Vec2, kMaxTransponders> points_;
 };
 
 // Gauss-Newton normal equations of the upgrade's residuals, with the analytic
 // Jacobian: r_ki = |T_i - B_k| - h_ik, T_i = M u_i, B_k = -M^-T v_k / 2 + t.
-// Accumulated in place, so an iteration costs one pass over the block's ranges
-// (a forward-difference Jacobian cost six, and allocated each time).
+// Summed range by range without forming the Jacobian, so an iteration costs
+// one pass over the block's ranges (a forward-difference Jacobian cost six,
+// and allocated each time).
 double upgrade_normal_equations(const Factorisation& f, const Upgrade& g,
                                 Eigen::Matrix<double, 5, 5>* jtj,
                                 Eigen::Matrix<double, 5, 1>* jtr) {
