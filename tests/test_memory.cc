@@ -17,7 +17,6 @@ namespace lprcal {
 namespace {
 
 constexpr std::size_t kBlockBytes = std::size_t{48} << 20;  // above glibc's 32 MB mapping limit
-constexpr long kPageBytes = 4096;
 
 long minor_faults() {
   rusage usage{};
@@ -61,14 +60,15 @@ int settings_child() {
   return keep_freed_memory_for_reuse() ? 0 : 2;
 }
 
-int reuse_child() {
-  if (!keep_freed_memory_for_reuse()) {
-    return 2;
-  }
+// Two blocks one after the other: the first must fault in at least half its
+// pages, the second between `min_percent` and `max_percent` of them.
+int two_blocks(long min_percent, long max_percent) {
   const long first = faults_of_one_block();
   const long second = faults_of_one_block();
-  const long pages = static_cast<long>(kBlockBytes) / kPageBytes;
-  if (first < pages / 2 || second > pages / 20) {
+  const long pages =
+      static_cast<long>(kBlockBytes / static_cast<std::size_t>(sysconf(_SC_PAGESIZE)));
+  if (first < pages / 2 || 100 * second < min_percent * pages ||
+      100 * second > max_percent * pages) {
     std::fprintf(stderr, "faults: first block %ld, second %ld, of %ld pages\n", first, second,
                  pages);
     return 1;
@@ -76,16 +76,15 @@ int reuse_child() {
   return 0;
 }
 
-int default_child() {
-  const long first = faults_of_one_block();
-  const long second = faults_of_one_block();
-  const long pages = static_cast<long>(kBlockBytes) / kPageBytes;
-  if (first < pages / 2 || second < pages / 2) {
-    std::fprintf(stderr, "faults: first block %ld, second %ld, of %ld pages\n", first, second,
-                 pages);
-    return 1;
+int reuse_child() {
+  if (!keep_freed_memory_for_reuse()) {
+    return 2;
   }
-  return 0;
+  return two_blocks(0, 5);
+}
+
+int default_child() {
+  return two_blocks(50, 200);
 }
 
 int release_child() {
